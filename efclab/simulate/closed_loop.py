@@ -12,11 +12,15 @@ Each control step (1 ms by default) of the closed loop, at t_k = k*dt:
 4. the delayed command is held over the step while RK4 (4 substeps by default) integrates the vehicle and the
    damper states, the track input interpolated linearly within the step.
 
-The step is built once in CasADi SX, accumulated over a chunk of steps with ``mapaccum``, generated to C,
-compiled and cached (:mod:`efclab.simulate.compiler`). Strategy parameters a tuning loop varies are inputs of
-the compiled function: a strategy that offers ``tunable_parameters() -> dict[str, float]`` and
-``with_parameters(mapping) -> Strategy`` (returning a copy whose ``step`` accepts symbolic values) gets them as
-inputs; any other strategy has its values built into the code (and into the cache key).
+The step is built once in CasADi SX, generated to C with a loop over the steps of a chunk, compiled and cached
+(:func:`efclab.simulate.compiler.compile_stepper`). Two kinds of numbers are inputs of the compiled code rather
+than built into it, so one library serves them all: the vehicle's matrices (their nonzeros — another speed or
+wheel profile loads the same library) and the strategy parameters a tuning loop varies (a strategy that offers
+``tunable_parameters() -> dict[str, float]`` and ``with_parameters(mapping) -> Strategy``, returning a copy whose
+``step`` accepts symbolic values; any other strategy has its values built into the code and its cache key).
+Everything that depends only on those numbers (filter coefficients from the fractional order, products of
+matrix entries and step sizes) is computed once per run, not per step (CasADi ``extract_parametric``), and
+repeated subexpressions are computed once per step (``cse``).
 
 A sensing chain (:class:`efclab.control.sensing.SensingChain`, or any object with ``state_size``,
 ``initial_state()`` and ``step(operations, state, measurement, noise) -> (state, Measurement)``) receives the true
@@ -28,6 +32,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,7 +43,7 @@ from efclab.control.base import CASADI, Demand, Measurement, Strategy
 from efclab.errors import InputError, SimulationDivergedError
 from efclab.models.damper.base import DamperModel
 from efclab.models.vehicle.base import LinearVehicle
-from efclab.simulate.compiler import CompilerSettings, compile_function
+from efclab.simulate.compiler import CompilerSettings, Stepper, compile_stepper
 from efclab.simulate.result import SimulationResult
 
 logger = logging.getLogger(__name__)
@@ -54,7 +59,7 @@ class SimulationSettings:
     ----------
     control_step_s : the controller's sample time, s (1 kHz by default, as the paper's HIL)
     substeps : RK4 substeps per control step (4 x 0.25 ms by default)
-    chunk_steps : control steps per call of the compiled function; divergence is checked after each chunk
+    chunk_steps : control steps per call of the compiled loop; divergence is checked after each chunk
     state_limit : a vehicle coordinate or velocity beyond this (m, rad, m/s, rad/s) counts as diverged
     compiler : how the step is compiled
     """
@@ -160,8 +165,8 @@ class ClosedLoop:
         self.delay_steps = tuple(delay_steps(d.command_delay_s, self.settings.control_step_s) for d in dampers)
         self.default_parameters = tuple(tunable_parameters(strategy) for strategy in strategies)
         self._build_layout()
-        self._step_function: casadi.Function | None = None
-        self._chunk_function: casadi.Function | None = None
+        self._step_functions: tuple[casadi.Function, casadi.Function] | None = None
+        self._stepper: Stepper | None = None
 
     # ----------------------------------------------------------------------------------------------- layout
     def _build_layout(self) -> None:
@@ -301,10 +306,57 @@ class ClosedLoop:
         return np.hstack([track[:-1], track[1:], noise_matrix])
 
     # ------------------------------------------------------------------------------------- symbolic step
-    def symbolic_step(self) -> casadi.Function:
-        """One control step as a CasADi SX function ``(z, u, p) -> (z_next, y)``."""
-        if self._step_function is not None:
-            return self._step_function
+    def _vehicle_matrices(self) -> dict[str, casadi.DM]:
+        """M^-1 K, M^-1 C, M^-1 K_w, M^-1 C_w and M^-1 e^T as sparse matrices (their nonzeros are code inputs)."""
+        vehicle = self.vehicle
+        mass_inverse = np.linalg.inv(vehicle.mass)
+        products = {
+            "stiffness": mass_inverse @ vehicle.stiffness,
+            "damping": mass_inverse @ vehicle.damping,
+            "track_stiffness": mass_inverse @ vehicle.track_stiffness,
+            "track_damping": mass_inverse @ vehicle.track_damping,
+            "damper_gain": mass_inverse @ vehicle.damper_deflection.T,
+        }
+        return {name: casadi.sparsify(casadi.DM(value)) for name, value in products.items()}
+
+    def vehicle_values(self) -> np.ndarray:
+        """The nonzeros of :meth:`_vehicle_matrices`, in order: the vehicle input of the compiled step."""
+        values = [np.asarray(matrix.nonzeros(), dtype=float) for matrix in self._vehicle_matrices().values()]
+        return np.concatenate(values) if values else np.zeros(0)
+
+    def step_functions(self) -> tuple[casadi.Function, casadi.Function]:
+        """The control step as CasADi SX functions: ``step (z, u, q) -> (z_next, y)`` and ``constants (p, v) -> q``.
+
+        ``p`` are the strategy parameters (:meth:`parameter_vector`), ``v`` the vehicle's matrix entries
+        (:meth:`vehicle_values`), ``q`` every expression of the step that depends on nothing else.
+        """
+        if self._step_functions is not None:
+            return self._step_functions
+        z, u, p, v, z_next, y = self._step_expressions()
+        expressions, symbols, parametric = casadi.extract_parametric([z_next, y], casadi.vertcat(p, v))
+        expressions = casadi.cse(expressions)
+        # p and v themselves stay inputs where they appear alone; the extracted expressions follow them.
+        q = casadi.vertcat(p, v, *symbols)
+        constants = casadi.densify(casadi.vertcat(p, v, *parametric))
+        step = casadi.Function(
+            "closed_loop_step", [z, u, q], [casadi.densify(e) for e in expressions], ["z", "u", "q"], ["z_next", "y"]
+        )
+        self._step_functions = (step, casadi.Function("closed_loop_constants", [p, v], [constants], ["p", "v"], ["q"]))
+        return self._step_functions
+
+    def constants(self, parameter_vector: np.ndarray) -> np.ndarray:
+        """The q input of the step for these strategy parameters and this vehicle."""
+        _, function = self.step_functions()
+        return np.asarray(function(parameter_vector, self.vehicle_values()), dtype=float).reshape(-1)
+
+    def stepper(self) -> Stepper:
+        """The compiled loop over the steps (cached on disk by its code, which holds no vehicle numbers)."""
+        if self._stepper is None:
+            self._stepper = compile_stepper(self.step_functions()[0], self.settings.compiler)
+        return self._stepper
+
+    def _step_expressions(self):
+        """One control step: the symbols (z, u, p, v) and the expressions (z_next, y)."""
         vehicle = self.vehicle
         n = vehicle.size
         m = len(vehicle.track_input_names)
@@ -317,12 +369,15 @@ class ClosedLoop:
         noise = u[2 * m :]
         track_rate = (track_end - track_start) / dt
 
-        mass_inverse = np.linalg.inv(vehicle.mass)
-        stiffness = casadi.sparsify(casadi.DM(mass_inverse @ vehicle.stiffness))
-        damping = casadi.sparsify(casadi.DM(mass_inverse @ vehicle.damping))
-        track_stiffness = casadi.sparsify(casadi.DM(mass_inverse @ vehicle.track_stiffness))
-        track_damping = casadi.sparsify(casadi.DM(mass_inverse @ vehicle.track_damping))
-        damper_gain = casadi.sparsify(casadi.DM(mass_inverse @ vehicle.damper_deflection.T))
+        v = casadi.SX.sym("v", self.vehicle_values().size)
+        matrices, position = {}, 0
+        for name, matrix in self._vehicle_matrices().items():
+            count = matrix.nnz()
+            matrices[name] = casadi.SX(matrix.sparsity(), v[position : position + count])
+            position += count
+        stiffness, damping = matrices["stiffness"], matrices["damping"]
+        track_stiffness, track_damping = matrices["track_stiffness"], matrices["track_damping"]
+        damper_gain = matrices["damper_gain"]
         deflection_rows = [casadi.sparsify(casadi.DM(row[None, :])) for row in vehicle.damper_deflection]
         mount_rows = [casadi.sparsify(casadi.DM(row[None, :])) for row in vehicle.carbody_mount]
         damper_offsets = np.cumsum([2 * n] + [d.state_size for d in self.dampers])
@@ -434,29 +489,16 @@ class ClosedLoop:
         )
         if z_next.numel() != self.state_size:
             raise ValueError(f"closed-loop state size changed over a step: {z_next.numel()} != {self.state_size}")
-        # Dense outputs: a structurally zero row would make mapaccum's result sparse and scramble its layout.
-        z_next = casadi.densify(z_next)
-        y = casadi.densify(casadi.vertcat(*outputs))
-        self._step_function = casadi.Function(
-            "closed_loop_step", [z, u, p], [z_next, y], ["z", "u", "p"], ["z_next", "y"]
-        )
-        return self._step_function
-
-    def chunk_function(self) -> casadi.Function:
-        """``chunk_steps`` control steps as one compiled function ``(z0, U, p) -> (Z, Y)`` (cached)."""
-        if self._chunk_function is None:
-            accumulated = self.symbolic_step().mapaccum("closed_loop_chunk", self.settings.chunk_steps)
-            self._chunk_function = compile_function(accumulated, self.settings.compiler)
-        return self._chunk_function
+        # Dense outputs: a structurally zero row would change the layout of the results.
+        return z, u, p, v, casadi.densify(z_next), casadi.densify(casadi.vertcat(*outputs))
 
 
 class CompiledSimulator:
-    """Runs a :class:`ClosedLoop` through its compiled step, chunk by chunk."""
+    """Runs a :class:`ClosedLoop` through its compiled loop, chunk by chunk."""
 
     def __init__(self, loop: ClosedLoop):
         self.loop = loop
-        self.function = loop.chunk_function()
-        self._mapped: dict[tuple[int, int], casadi.Function] = {}
+        self.stepper = loop.stepper()
 
     def simulate(
         self,
@@ -482,38 +524,22 @@ class CompiledSimulator:
         loop = self.loop
         inputs = loop.input_rows(track_inputs, noise)
         parameter_vector = loop.parameter_vector(parameters)
+        constants = loop.constants(parameter_vector)
         state = loop.initial_state() if initial_state is None else np.asarray(initial_state, dtype=float).copy()
         if state.shape != (loop.state_size,):
             raise InputError(f"initial state must have {loop.state_size} entries, got shape {state.shape}")
         steps = inputs.shape[0]
         chunk = loop.settings.chunk_steps
-        chunks = -(-steps // chunk)
-        # Row-major (steps x size) arrays have CasADi's column-major (size x steps) memory layout: the compiled
-        # function reads and writes them in place through its buffer interface, no conversion.
-        padded_inputs = np.empty((chunks * chunk, loop.input_size))
-        padded_inputs[:steps] = inputs
-        padded_inputs[steps:] = inputs[-1]  # steps past the end are computed and discarded
-        # Row k of all_states is the state at t_k; the compiled chunk writes the states after its steps.
-        all_states = np.empty((chunks * chunk + 1, loop.state_size))
+        # Row k of all_states is the state at t_k; a chunk writes the states after its steps.
+        all_states = np.empty((steps + 1, loop.state_size))
         all_states[0] = state
-        outputs = np.empty((chunks * chunk, len(loop.output_names)))
-        parameter_block = np.ascontiguousarray(np.tile(parameter_vector, (chunk, 1)))
-        buffer, evaluate = self.function.buffer()
-        buffer.set_arg(2, memoryview(parameter_block))
-        for index in range(chunks):
-            first = index * chunk
-            # A copy: the buffer holds only a pointer, and the array must outlive evaluate().
-            start_state = all_states[first].copy()
-            buffer.set_arg(0, memoryview(start_state))
-            buffer.set_arg(1, memoryview(padded_inputs[first : first + chunk]))
-            buffer.set_res(0, memoryview(all_states[first + 1 : first + 1 + chunk]))
-            buffer.set_res(1, memoryview(outputs[first : first + chunk]))
-            evaluate()
+        outputs = np.empty((steps, len(loop.output_names)))
+        for first in range(0, steps, chunk):
             stop = min(first + chunk, steps)
-            _check_divergence(loop, all_states[first + 1 : stop + 1], first, loop.settings.control_step_s)
-        return _result(
-            loop, all_states[:steps], outputs[:steps], all_states[steps].copy(), parameter_vector, "compiled"
-        )
+            states, outputs[first:stop] = self.stepper.run(all_states[first], inputs[first:stop], constants)
+            all_states[first + 1 : stop + 1] = states
+            _check_divergence(loop, states, first, loop.settings.control_step_s)
+        return _result(loop, all_states[:steps], outputs, all_states[steps].copy(), parameter_vector, "compiled")
 
     def simulate_many(
         self,
@@ -522,12 +548,11 @@ class CompiledSimulator:
         initial_states: Sequence[np.ndarray | None] | None = None,
         threads: int = 2,
     ) -> list[SimulationResult]:
-        """Several simulations of equal length at once: CasADi's ``map`` over the compiled chunk, on threads.
+        """Several simulations of equal length at once, on threads (the compiled loop releases the GIL).
 
         Same arguments as :meth:`simulate`, one per simulation (no measurement noise). Each simulation's
         divergence is reported as for :meth:`simulate`.
         """
-        loop = self.loop
         count = len(track_inputs)
         if count == 0:
             return []
@@ -535,54 +560,16 @@ class CompiledSimulator:
         initial_states = list(initial_states) if initial_states is not None else [None] * count
         if len(parameters) != count or len(initial_states) != count:
             raise InputError("give one parameter set and one initial state (or None) per simulation")
-        inputs = [loop.input_rows(track) for track in track_inputs]
-        steps = inputs[0].shape[0]
-        if any(rows.shape[0] != steps for rows in inputs):
+        if any(np.shape(track)[0] != np.shape(track_inputs[0])[0] for track in track_inputs):
             raise InputError("simulate_many needs track inputs of equal length")
-        vectors = [loop.parameter_vector(values) for values in parameters]
-        starts = [loop.initial_state() if s is None else np.asarray(s, dtype=float) for s in initial_states]
-        chunk = loop.settings.chunk_steps
-        chunks = -(-steps // chunk)
-        key = (count, threads)
-        if key not in self._mapped:
-            self._mapped[key] = self.function.map(count, "thread", threads)
-        buffer, evaluate = self._mapped[key].buffer()
-        # Column-major (size x count*chunk) arrays are row-major (count*chunk x size): simulation i owns rows
-        # [i*chunk, (i+1)*chunk) of each block.
-        state_block = np.ascontiguousarray(np.vstack(starts))
-        input_block = np.empty((count * chunk, loop.input_size))
-        parameter_block = np.ascontiguousarray(np.vstack([np.tile(vector, (chunk, 1)) for vector in vectors]))
-        next_block = np.empty((count * chunk, loop.state_size))
-        output_block = np.empty((count * chunk, len(loop.output_names)))
-        all_states = np.empty((count, chunks * chunk + 1, loop.state_size))
-        all_states[:, 0] = state_block
-        outputs = np.empty((count, chunks * chunk, len(loop.output_names)))
-        buffer.set_arg(0, memoryview(state_block))
-        buffer.set_arg(1, memoryview(input_block))
-        buffer.set_arg(2, memoryview(parameter_block))
-        buffer.set_res(0, memoryview(next_block))
-        buffer.set_res(1, memoryview(output_block))
-        for index in range(chunks):
-            first = index * chunk
-            stop = min(first + chunk, steps)
-            for i, rows in enumerate(inputs):
-                piece = input_block[i * chunk : (i + 1) * chunk]
-                piece[: stop - first] = rows[first:stop]
-                piece[stop - first :] = rows[-1]
-            evaluate()
-            for i in range(count):
-                all_states[i, first + 1 : first + 1 + chunk] = next_block[i * chunk : (i + 1) * chunk]
-                outputs[i, first : first + chunk] = output_block[i * chunk : (i + 1) * chunk]
-                state_block[i] = next_block[(i + 1) * chunk - 1]
-        results = []
-        for i in range(count):
-            _check_divergence(loop, all_states[i, 1 : steps + 1], 0, loop.settings.control_step_s)
-            results.append(
-                _result(
-                    loop, all_states[i, :steps], outputs[i, :steps], all_states[i, steps].copy(), vectors[i], "compiled"
-                )
-            )
-        return results
+
+        def one(index: int) -> SimulationResult:
+            return self.simulate(track_inputs[index], parameters=parameters[index], initial_state=initial_states[index])
+
+        if threads <= 1 or count == 1:
+            return [one(index) for index in range(count)]
+        with ThreadPoolExecutor(max_workers=min(threads, count)) as pool:
+            return list(pool.map(one, range(count)))
 
 
 def _check_divergence(loop: ClosedLoop, block: np.ndarray, first_step: int, dt: float) -> None:

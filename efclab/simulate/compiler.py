@@ -4,10 +4,16 @@ The generated code is hashed together with the compiler command, so a changed mo
 a new library and an unchanged one is loaded from the cache (``$EFCLAB_CACHE``, else ``~/.cache/efclab``). When
 the C compiler is missing or fails, the function runs on CasADi's virtual machine instead (about 7x slower,
 same numbers) and a warning says so.
+
+Two forms: :func:`compile_function` gives a CasADi function, :func:`compile_stepper` a time-stepping loop in C
+around a step function ``(x, u, q) -> (x_next, y)``: the state is chained from step to step, the inputs are one
+row per step and ``q`` (constants of a run) is passed once — no per-step copies of the constants, one call for
+a whole chunk of steps, the GIL released during it (ctypes), so threads run simulations in parallel.
 """
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import logging
 import os
@@ -19,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import casadi
+import numpy as np
 
 logger = logging.getLogger(__name__)
 
@@ -55,7 +62,10 @@ def generated_code(function: casadi.Function) -> str:
 
 
 def _renamed(function: casadi.Function, name: str) -> casadi.Function:
-    """The same function under another name (a thin MX wrapper)."""
+    """The same function under another name (the same SX graph, or a thin MX wrapper of any other function)."""
+    if function.is_a("SXFunction"):
+        inputs = function.sx_in()
+        return casadi.Function(name, inputs, function.call(inputs), function.name_in(), function.name_out())
     inputs = [casadi.MX.sym(f"i{index}", function.sparsity_in(index)) for index in range(function.n_in())]
     return casadi.Function(name, inputs, function.call(inputs), function.name_in(), function.name_out())
 
@@ -68,20 +78,10 @@ def compile_function(function: casadi.Function, settings: CompilerSettings | Non
     settings = settings if settings is not None else CompilerSettings()
     if not settings.enabled:
         return function
-    code = generated_code(function)
-    identity = "\n".join([settings.command, *settings.flags, platform.machine(), casadi.__version__, code])
-    digest = hashlib.sha256(identity.encode("utf-8")).hexdigest()[:20]
-    name = f"efclab_{digest}"
-    code = code.replace(_PLACEHOLDER_NAME, name)
-    folder = cache_directory()
-    library = folder / f"{name}.so"
-    if not library.exists():
-        try:
-            _compile(code, library, settings)
-        except (OSError, subprocess.CalledProcessError) as error:
-            detail = getattr(error, "stderr", "") or str(error)
-            logger.warning("C compilation failed, using CasADi's virtual machine instead: %s", str(detail)[:300])
-            return function
+    built = _cached_library(generated_code(function), settings)
+    if built is None:
+        return function
+    name, library = built
     try:
         compiled = casadi.external(name, str(library))
     except RuntimeError as error:
@@ -89,6 +89,153 @@ def compile_function(function: casadi.Function, settings: CompilerSettings | Non
         return function
     logger.debug("loaded compiled function %s", library)
     return compiled
+
+
+def _cached_library(code: str, settings: CompilerSettings) -> tuple[str, Path] | None:
+    """Compile ``code`` (written with the placeholder name) into the cache; (exported name, library) or None."""
+    identity = "\n".join([settings.command, *settings.flags, platform.machine(), casadi.__version__, code])
+    digest = hashlib.sha256(identity.encode("utf-8")).hexdigest()[:20]
+    name = f"efclab_{digest}"
+    library = cache_directory() / f"{name}.so"
+    if not library.exists():
+        try:
+            _compile(code.replace(_PLACEHOLDER_NAME, name), library, settings)
+        except (OSError, subprocess.CalledProcessError) as error:
+            detail = getattr(error, "stderr", "") or str(error)
+            logger.warning("C compilation failed, using CasADi's virtual machine instead: %s", str(detail)[:300])
+            return None
+    return name, library
+
+
+# The loop of compile_stepper: step k reads the state row k - 1 (x0 for k = 0) and writes row k.
+_STEPPER_LOOP = """
+#include <stdlib.h>
+CASADI_SYMBOL_EXPORT int PLACEHOLDER_run(const casadi_real* x0, const casadi_real* inputs,
+                                         const casadi_real* constants, casadi_real* states, casadi_real* outputs,
+                                         long long steps) {
+  const casadi_real* arg[ARGUMENTS];
+  casadi_real* res[RESULTS];
+  casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * (INTEGER_WORK + 1));
+  casadi_real* w = (casadi_real*) malloc(sizeof(casadi_real) * (REAL_WORK + 1));
+  long long k;
+  int flag = 0;
+  if (!iw || !w) {
+    free(iw);
+    free(w);
+    return -1;
+  }
+  for (k = 0; k < steps; ++k) {
+    arg[0] = k == 0 ? x0 : states + (k - 1) * STATE_SIZE;
+    arg[1] = inputs + k * INPUT_SIZE;
+    arg[2] = constants;
+    res[0] = states + k * STATE_SIZE;
+    res[1] = outputs + k * OUTPUT_SIZE;
+    if (PLACEHOLDER(arg, res, iw, w, 0)) {
+      flag = 1;
+      break;
+    }
+  }
+  free(iw);
+  free(w);
+  return flag;
+}
+"""
+
+
+class Stepper:
+    """Runs a step function ``(x, u, q) -> (x_next, y)`` over many steps (see :func:`compile_stepper`).
+
+    Attributes
+    ----------
+    name : the compiled library's exported name (``efclab_<hash>``), or ``"virtual-machine"``
+    state_size, input_size, constant_size, output_size : the step function's dimensions
+    """
+
+    def __init__(self, function: casadi.Function, name: str, run: object | None):
+        self.function = function
+        self.name = name
+        self._run = run
+        self.state_size = int(function.numel_in(0))
+        self.input_size = int(function.numel_in(1))
+        self.constant_size = int(function.numel_in(2))
+        self.output_size = int(function.numel_out(1))
+        self._accumulated: dict[int, casadi.Function] = {}
+
+    def run(self, x0: np.ndarray, inputs: np.ndarray, constants: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States after each step (steps x state_size) and outputs of each step (steps x output_size).
+
+        ``inputs``: steps x input_size, one row per step; ``constants``: the q of every step.
+        """
+        x0 = np.ascontiguousarray(x0, dtype=float)
+        inputs = np.ascontiguousarray(inputs, dtype=float)
+        constants = np.ascontiguousarray(constants, dtype=float)
+        steps = inputs.shape[0]
+        if x0.shape != (self.state_size,) or inputs.shape != (steps, self.input_size):
+            raise ValueError(f"stepper {self.name}: shapes {x0.shape}, {inputs.shape} do not fit the step function")
+        if constants.shape != (self.constant_size,):
+            raise ValueError(f"stepper {self.name}: {constants.shape[0]} constants, expected {self.constant_size}")
+        if self._run is None:
+            return self._run_on_virtual_machine(x0, inputs, constants)
+        states = np.empty((steps, self.state_size))
+        outputs = np.empty((steps, self.output_size))
+        flag = self._run(
+            x0.ctypes.data, inputs.ctypes.data, constants.ctypes.data, states.ctypes.data, outputs.ctypes.data, steps
+        )
+        if flag != 0:
+            raise RuntimeError(f"compiled stepper {self.name} failed (code {flag})")
+        return states, outputs
+
+    def _run_on_virtual_machine(self, x0, inputs, constants) -> tuple[np.ndarray, np.ndarray]:
+        steps = inputs.shape[0]
+        if steps not in self._accumulated:
+            self._accumulated[steps] = self.function.mapaccum("stepper", steps)
+        states, outputs = self._accumulated[steps](x0, inputs.T, np.tile(constants[:, None], (1, steps)))
+        return np.array(states).T, np.array(outputs).T
+
+
+def compile_stepper(function: casadi.Function, settings: CompilerSettings | None = None) -> Stepper:
+    """A compiled (cached) loop in C around ``function`` ``(x, u, q) -> (x_next, y)``, all dense vectors.
+
+    Without a working C compiler the same loop runs on CasADi's virtual machine (a warning says so).
+    """
+    settings = settings if settings is not None else CompilerSettings()
+    if function.n_in() != 3 or function.n_out() != 2:
+        raise ValueError("compile_stepper needs a function (x, u, q) -> (x_next, y)")
+    for index in range(3):
+        if not function.sparsity_in(index).is_dense() or function.size2_in(index) != 1:
+            raise ValueError(f"compile_stepper: input {index} of {function.name()} must be a dense column")
+    for index in range(2):
+        if not function.sparsity_out(index).is_dense() or function.size2_out(index) != 1:
+            raise ValueError(f"compile_stepper: output {index} of {function.name()} must be a dense column")
+    if function.numel_out(0) != function.numel_in(0):
+        raise ValueError("compile_stepper: x_next must have the size of x")
+    if not settings.enabled:
+        return Stepper(function, "virtual-machine", None)
+    sizes = {
+        "ARGUMENTS": function.sz_arg(),
+        "RESULTS": function.sz_res(),
+        "INTEGER_WORK": function.sz_iw(),
+        "REAL_WORK": function.sz_w(),
+        "STATE_SIZE": function.numel_in(0),
+        "INPUT_SIZE": function.numel_in(1),
+        "OUTPUT_SIZE": function.numel_out(1),
+    }
+    loop = _STEPPER_LOOP.replace("PLACEHOLDER", _PLACEHOLDER_NAME)
+    for key, value in sizes.items():
+        loop = loop.replace(key, str(int(value)))
+    built = _cached_library(generated_code(function) + loop, settings)
+    if built is None:
+        return Stepper(function, "virtual-machine", None)
+    name, library = built
+    try:
+        run = getattr(ctypes.CDLL(str(library)), f"{name}_run")
+    except (OSError, AttributeError) as error:
+        logger.warning("loading %s failed, using CasADi's virtual machine instead: %s", library, error)
+        return Stepper(function, "virtual-machine", None)
+    run.restype = ctypes.c_int
+    run.argtypes = [ctypes.c_void_p] * 5 + [ctypes.c_longlong]
+    logger.debug("loaded compiled stepper %s", library)
+    return Stepper(function, name, run)
 
 
 def _compile(code: str, library: Path, settings: CompilerSettings) -> None:

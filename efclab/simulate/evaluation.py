@@ -345,8 +345,12 @@ def damper_rate_per_s(damper: DamperModel) -> float:
     return float(getattr(damper, "fastest_rate_per_s", 0.0) or 0.0)
 
 
-# RK4 is stable for real eigenvalues with |lambda|*h < 2.785; this keeps a margin.
-STABLE_RATE_STEP_PRODUCT = 2.0
+# RK4 is stable for |lambda|*h < 2.785 on the negative real axis and < 2.62 anywhere in the left half-plane (the
+# smallest radius of its stability region there); 2.5 keeps a margin below both. The damper's rate is taken at
+# 0.3 m/s, about 3x the largest deflection rate of the evaluations (0.11 m/s at LM 100 km/h with EFC). Measured:
+# with 3 instead of 4 substeps the front-floor acceleration and damper force of that run differ from a
+# 16-substep run by 2e-6 and 3e-6 (relative RMS; 1.4e-6 and 2e-6 with 4).
+STABLE_RATE_STEP_PRODUCT = 2.5
 
 
 @functools.lru_cache(maxsize=32)

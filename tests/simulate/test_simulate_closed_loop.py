@@ -155,7 +155,7 @@ def test_tunable_parameters_are_inputs_of_one_compiled_step():
     changed = CompiledSimulator(base).simulate(track, parameters=values)
     built = CompiledSimulator(other).simulate(track)
     assert _relative_difference(changed.states, built.states) < 1e-12
-    assert base.chunk_function().name() == other.chunk_function().name()
+    assert base.stepper().name == other.stepper().name and base.stepper().name.startswith("efclab_")
     unchanged = CompiledSimulator(base).simulate(track)
     assert _relative_difference(changed.states, unchanged.states) > 1e-3  # beta matters
     with pytest.raises(InputError, match="no_such_parameter"):
