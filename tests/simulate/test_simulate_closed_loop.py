@@ -326,3 +326,33 @@ def test_structurally_zero_output_row_keeps_the_result_layout():
     assert _relative_difference(compiled.states, reference.states) < 1e-10
     for output, values in compiled.outputs.items():
         assert _relative_difference(values, reference.outputs[output]) < 1e-10, output
+
+
+def test_one_library_serves_every_speed_and_equals_the_reference_there():
+    """The vehicle's matrices are inputs of the compiled code: the half vehicle at another speed and with a
+    stiffer secondary spring loads the same library, and each run equals the NumPy reference of its own vehicle."""
+    other = dataclasses.replace(VEHICLE, stiffness=VEHICLE.stiffness * 1.3, speed_m_per_s=2 * VEHICLE.speed_m_per_s)
+    loops = [ClosedLoop(vehicle, [DAMPER], [make_strategy("sh")]) for vehicle in (VEHICLE, other)]
+    assert loops[0].stepper().name == loops[1].stepper().name
+    assert not np.allclose(loops[0].vehicle_values(), loops[1].vehicle_values())
+    results = []
+    for loop in loops:
+        track = _track(loop.vehicle, 1.1, 0.6)
+        compiled = CompiledSimulator(loop).simulate(track)
+        assert _relative_difference(compiled.states, simulate_reference(loop, track).states) < 1e-10
+        results.append(compiled.states)
+    assert _relative_difference(results[0], results[1]) > 1e-2  # the two vehicles do differ
+
+
+def test_compiled_loop_equals_the_virtual_machine():
+    """The C loop around the step and CasADi's virtual machine running the same step give the same numbers,
+    also over a chunk that does not divide the run."""
+    settings = SimulationSettings(chunk_steps=170)
+    virtual = dataclasses.replace(settings, compiler=CompilerSettings(enabled=False))
+    loops = [ClosedLoop(VEHICLE, [DAMPER], [make_strategy("efc")], settings=s) for s in (settings, virtual)]
+    assert loops[1].stepper().name == "virtual-machine"
+    track = _track(VEHICLE, 0.9, 0.5)
+    compiled, interpreted = (CompiledSimulator(loop).simulate(track) for loop in loops)
+    assert _relative_difference(compiled.states, interpreted.states) < 1e-12
+    with pytest.raises(ValueError, match="constants"):
+        loops[0].stepper().run(loops[0].initial_state(), np.zeros((3, loops[0].input_size)), np.zeros(2))
