@@ -319,6 +319,32 @@ class ClosedLoop:
         }
         return {name: casadi.sparsify(casadi.DM(value)) for name, value in products.items()}
 
+    def with_vehicle(self, vehicle: LinearVehicle) -> ClosedLoop:
+        """The same loop on another vehicle of the same structure (another speed, wheel profile or parameter set).
+
+        The symbolic step and the compiled loop are shared when only the vehicle's matrix entries differ (same
+        names, same sparsity, same measurement and output rows, which are built into the code); otherwise the
+        new loop builds its own.
+        """
+        loop = ClosedLoop(vehicle, self.dampers, self.strategies, self.sensing, self.settings)
+        if self._same_structure(loop):
+            loop._step_functions = self._step_functions
+            loop._stepper = self._stepper
+        return loop
+
+    def _same_structure(self, other: ClosedLoop) -> bool:
+        mine, theirs = self.vehicle, other.vehicle
+        if (mine.coordinate_names, mine.track_input_names) != (theirs.coordinate_names, theirs.track_input_names):
+            return False
+        if mine.outputs.keys() != theirs.outputs.keys():
+            return False
+        rows = [(mine.damper_deflection, theirs.damper_deflection), (mine.carbody_mount, theirs.carbody_mount)]
+        rows += [(mine.outputs[name], theirs.outputs[name]) for name in mine.outputs]
+        if not all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in rows):
+            return False
+        matrices = zip(self._vehicle_matrices().values(), other._vehicle_matrices().values(), strict=True)
+        return all(a.sparsity() == b.sparsity() for a, b in matrices)
+
     def vehicle_values(self) -> np.ndarray:
         """The nonzeros of :meth:`_vehicle_matrices`, in order: the vehicle input of the compiled step."""
         values = [np.asarray(matrix.nonzeros(), dtype=float) for matrix in self._vehicle_matrices().values()]

@@ -567,6 +567,7 @@ class _CompiledCondition:
 
 
 _CACHE: dict[tuple, _CompiledCondition] = {}
+_TEMPLATES: dict[tuple, Any] = {}  # one built loop per structure (strategy, damper, substeps, settings)
 _CACHE_LOCK = threading.Lock()
 _CACHE_SIZE = 48
 
@@ -584,30 +585,42 @@ def strategy_for(name: str, settings: EvaluationSettings):
 def compiled_condition(
     profile: str, speed_km_per_h: float, strategy_name: str, damper: DamperModel, settings: EvaluationSettings
 ) -> _CompiledCondition:
-    """The closed loop of a condition and its compiled simulator, built once per process."""
+    """The closed loop of a condition and its compiled simulator, built once per process.
+
+    The loops of one strategy, damper and settings share one symbolic step and one compiled library across
+    speeds and wheel profiles (the vehicle's matrices are inputs of the code): only the first is built.
+    """
     from efclab.simulate.closed_loop import ClosedLoop, CompiledSimulator
 
     vehicle = condition_vehicle(profile, float(speed_km_per_h))
     substeps = settings.substeps or stable_substeps(profile, speed_km_per_h, damper, settings.control_step_s)
-    key = (profile, float(speed_km_per_h), strategy_name, _damper_key(damper), substeps, settings.structure_key())
+    structure = (strategy_name, _damper_key(damper), substeps, settings.structure_key())
+    key = (profile, float(speed_km_per_h), *structure)
     with _CACHE_LOCK:
         cached = _CACHE.get(key)
+        template = _TEMPLATES.get(structure)
     if cached is not None:
         return cached
-    count = vehicle.damper_count
-    sensing = settings.sensing_settings()
-    loop = ClosedLoop(
-        vehicle,
-        [damper] * count,
-        [strategy_for(strategy_name, settings) for _ in range(count)],
-        [SensingChain(sensing) for _ in range(count)],
-        settings.simulation_settings(substeps),
-    )
+    if template is not None:
+        loop = template.with_vehicle(vehicle)
+    else:
+        count = vehicle.damper_count
+        sensing = settings.sensing_settings()
+        loop = ClosedLoop(
+            vehicle,
+            [damper] * count,
+            [strategy_for(strategy_name, settings) for _ in range(count)],
+            [SensingChain(sensing) for _ in range(count)],
+            settings.simulation_settings(substeps),
+        )
     entry = _CompiledCondition(loop=loop, simulator=CompiledSimulator(loop), vehicle=vehicle)
     with _CACHE_LOCK:
         if len(_CACHE) >= _CACHE_SIZE:
             _CACHE.pop(next(iter(_CACHE)))
         _CACHE[key] = entry
+        if len(_TEMPLATES) >= _CACHE_SIZE:
+            _TEMPLATES.pop(next(iter(_TEMPLATES)))
+        _TEMPLATES.setdefault(structure, loop)
     return entry
 
 
@@ -615,6 +628,7 @@ def clear_cache() -> None:
     """Forget the compiled closed loops of this process (the disk cache of compiled code stays)."""
     with _CACHE_LOCK:
         _CACHE.clear()
+        _TEMPLATES.clear()
 
 
 def measurement_noise(loop, seed: int, steps: int, settings: EvaluationSettings) -> np.ndarray | None:

@@ -334,6 +334,11 @@ def test_one_library_serves_every_speed_and_equals_the_reference_there():
     other = dataclasses.replace(VEHICLE, stiffness=VEHICLE.stiffness * 1.3, speed_m_per_s=2 * VEHICLE.speed_m_per_s)
     loops = [ClosedLoop(vehicle, [DAMPER], [make_strategy("sh")]) for vehicle in (VEHICLE, other)]
     assert loops[0].stepper().name == loops[1].stepper().name
+    shared = loops[0].with_vehicle(other)  # built from the first loop: the same step, not rebuilt
+    assert shared.stepper() is loops[0].stepper() and shared.step_functions() is loops[0].step_functions()
+    np.testing.assert_array_equal(shared.vehicle_values(), loops[1].vehicle_values())
+    extra = dataclasses.replace(other, outputs={**other.outputs, "extra_m": np.ones(other.size)})
+    assert loops[0].with_vehicle(extra).step_functions() is not loops[0].step_functions()  # other rows: rebuilt
     assert not np.allclose(loops[0].vehicle_values(), loops[1].vehicle_values())
     results = []
     for loop in loops:
