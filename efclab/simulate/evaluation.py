@@ -269,27 +269,35 @@ def settings_for(duration_s: float | None = None, **changes: Any) -> EvaluationS
 # Dampers
 
 
-# The damper of the evaluations when none is given: "ideal" (data/damper/ideal_damper.toml) until the identified MR
-# damper (efclab.models.damper.mr_damper with its shipped data/damper file) is committed; then "mr", and the track
-# is recalibrated (`efclab calibrate-track`), since the calibration is made with the default damper.
-DEFAULT_DAMPER = "ideal"
+# The damper of the evaluations when none is given: "mr", the shipped identified MR damper
+# (data/damper/mr_damper.json, docs/identify.md). "ideal" (data/damper/ideal_damper.toml) stays available as a file
+# (`--damper data/damper/ideal_damper.toml`). The track is calibrated with the default damper: when the default or
+# its file changes, rerun the refresh of docs/evaluation.md (`efclab calibrate-track` first).
+DEFAULT_DAMPER = "mr"
+IDEAL_DAMPER_FILE = ("damper", "ideal_damper.toml")
+
+
+def default_damper_file() -> Path:
+    """The file of the default damper (:data:`DEFAULT_DAMPER`): the shipped MR damper JSON or the ideal damper TOML."""
+    from efclab.fileio import data_file
+
+    if DEFAULT_DAMPER == "mr":
+        module = _mr_damper_module()
+        if module is None:
+            raise InputError("the default damper is the MR damper, but efclab.models.damper.mr_damper is missing")
+        return Path(module.default_damper_file())
+    return data_file(*IDEAL_DAMPER_FILE)
 
 
 def default_damper() -> DamperModel:
     """The damper of the evaluations when none is given (:data:`DEFAULT_DAMPER`).
 
-    "ideal": the ideal variable damper of ``data/damper/ideal_damper.toml`` (Maxwell element with 20 MN/m series
-    stiffness, 25*pi rad/s command lag, 15-115 kN*s/m; soft 0.3 -> 45 kN*s/m, hard 0.7 -> 85 kN*s/m), the
-    documented default until the identified MR damper lands. "mr": the shipped identified MR damper.
+    "mr": the shipped identified MR damper (Bouc-Wen with the current law, current lag, x5 force scale, inverse
+    table; docs/identify.md). "ideal": the ideal variable damper of ``data/damper/ideal_damper.toml`` (Maxwell
+    element with 20 MN/m series stiffness, 25*pi rad/s command lag, 15-115 kN*s/m; soft 0.3 -> 45 kN*s/m, hard
+    0.7 -> 85 kN*s/m), the default before the MR damper was identified.
     """
-    if DEFAULT_DAMPER == "mr":
-        module = _mr_damper_module()
-        if module is None:
-            raise InputError("the default damper is the MR damper, but efclab.models.damper.mr_damper is missing")
-        return module.load_damper_file(module.default_damper_file())
-    from efclab.models.damper.ideal_damper import IdealDamper
-
-    return IdealDamper.from_file()
+    return load_damper(default_damper_file())
 
 
 def _mr_damper_module():
@@ -963,6 +971,8 @@ class TrackCalibration:
     sperling_per_seed : the index of each seed with the calibrated factor
     damper : description of the damper used
     iterations : factor updates made
+    damper_file : the damper's file (relative to the data folder when it is a shipped file), "" if not known
+    damper_sha256 : sha256 of that file, "" if not known (a changed damper file means the track needs recalibrating)
     """
 
     track: TrackSettings
@@ -974,6 +984,8 @@ class TrackCalibration:
     sperling_per_seed: tuple[float, ...]
     damper: str
     iterations: int
+    damper_file: str = ""
+    damper_sha256: str = ""
 
     @property
     def mean_sperling(self) -> float:
@@ -991,6 +1003,8 @@ class TrackCalibration:
             "speed_km_per_h": self.speed_km_per_h,
             "strategy": self.strategy,
             "damper": self.damper,
+            "damper_file": self.damper_file,
+            "damper_sha256": self.damper_sha256,
             "iterations": self.iterations,
         }
 
@@ -1010,6 +1024,8 @@ def calibrate_track(
 
     Starts from the settings' track and updates a <- a * (target / W)^(1/0.3) (exact in one step for a linear
     suspension, a few steps for a nonlinear damper) until the mean is within ``tolerance`` (relative).
+    ``damper``: a DamperModel, a damper file or None (the default damper); for a file (or the default) the
+    calibration records the file and its sha256.
     """
     settings = settings if settings is not None else EvaluationSettings()
     if not (math.isfinite(target_sperling) and target_sperling > 0):
@@ -1017,8 +1033,13 @@ def calibrate_track(
     seeds = tuple(int(seed) for seed in seeds)
     if not seeds:
         raise InputError("calibration needs at least one seed")
+    damper_file, damper_sha256 = "", ""
     if not isinstance(damper, DamperModel):
-        damper = load_damper(damper)
+        from efclab.fileio import sha256_of_file
+
+        path = Path(damper) if damper is not None else default_damper_file()
+        damper = load_damper(path)
+        damper_file, damper_sha256 = _data_relative(path), sha256_of_file(path)
     track = settings.track_settings
     for iteration in range(maximum_iterations + 1):
         trial = dataclasses.replace(settings, track=track)
@@ -1038,10 +1059,22 @@ def calibrate_track(
                 values,
                 describe_damper(damper),
                 iteration,
+                damper_file,
+                damper_sha256,
             )
         factor = track.amplitude_factor * (target_sperling / mean) ** (1.0 / SPERLING_AMPLITUDE_EXPONENT)
         track = dataclasses.replace(track, amplitude_factor=float(factor))
     raise AssertionError("unreachable")
+
+
+def _data_relative(path: Path) -> str:
+    """A path relative to the shipped data folder when it is inside it (as the data files name each other)."""
+    from efclab.fileio import data_directory
+
+    try:
+        return Path(path).resolve().relative_to(data_directory().resolve()).as_posix()
+    except ValueError:
+        return str(path)
 
 
 def _toml_string(text: str) -> str:
@@ -1055,10 +1088,14 @@ def track_file_text(calibration: TrackCalibration, settings: EvaluationSettings,
     track = calibration.track
     per_seed = ", ".join(f"{value:.4f}" for value in calibration.sperling_per_seed)
     spread = float(np.std(calibration.sperling_per_seed))
+    damper = calibration.damper
+    if calibration.damper_file:
+        # the file and its hash name the damper exactly (an MR damper's description is its whole table)
+        damper = f"{damper.split('(')[0].strip()} of {calibration.damper_file} (sha256 {calibration.damper_sha256})"
     how = (
         f"calibrated: {calibration.strategy} suspension, {calibration.profile} wheel, "
         f"{calibration.speed_km_per_h:g} km/h, {settings.duration_s:g} s after a {settings.lead_in_s:g} s lead-in, "
-        f"damper {calibration.damper}, mean lateral Sperling index over seeds "
+        f"damper {damper}, mean lateral Sperling index over seeds "
         f"{calibration.seeds[0]}-{calibration.seeds[-1]} = {calibration.mean_sperling:.4f} "
         f"(target {calibration.target_sperling:g}, the paper's Table 3; per seed {per_seed}; standard deviation "
         f"{spread:.4f}); every amplitude of the spectrum times this factor, its PSDs times the square "
@@ -1073,6 +1110,9 @@ def track_file_text(calibration: TrackCalibration, settings: EvaluationSettings,
         f"documentation = {_toml_string('docs/evaluation.md')}",
         f"calibration = {_toml_string(how)}",
     ]
+    if calibration.damper_file:
+        lines.append(f"damper_file = {_toml_string(calibration.damper_file)}")
+        lines.append(f"damper_sha256 = {_toml_string(calibration.damper_sha256)}")
     if note:
         lines.append(f"note = {_toml_string(note)}")
     spectrum_source = (
@@ -1112,6 +1152,7 @@ __all__ = [
     "condition_vehicle",
     "critical_speed_km_per_h",
     "default_damper",
+    "default_damper_file",
     "evaluate_conditions",
     "evaluate_indices",
     "evaluate_strategies",

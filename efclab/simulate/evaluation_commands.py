@@ -7,7 +7,8 @@
 
 ``efclab compare --out DIR`` writes DIR/compare/{indices, moving_sperling, spectra, time_histories, speed_ramp,
 delay}.csv (the formats read by the report), a PNG beside each and compare.manifest.json; ``--quick`` reduces
-the work (docs/evaluation.md).
+the work (docs/evaluation.md); ``--table-seeds N`` adds the index table on seeds 0..N-1 (indices_by_seed.csv,
+its means indices_mean.csv and rankings.csv).
 
 ``efclab calibrate-track --out TRACK.toml`` finds the amplitude factor of the track spectrum that gives the soft
 suspension the paper's Sperling index on the LM wheel at 80 km/h and writes the track file with its provenance.
@@ -76,6 +77,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     compare.add_argument("--strategies", default="soft,hard,sh,add,pdd,shadd,efc", help="comma-separated")
     compare.add_argument("--skip", default="", metavar="ramp,delay", help="parts to leave out: ramp, delay")
     compare.add_argument("--no-figures", action="store_true", help="write the CSV files only")
+    compare.add_argument(
+        "--table-seeds",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also the index table on seeds 0..N-1: indices_by_seed.csv, indices_mean.csv, rankings.csv (default 0)",
+    )
     compare.add_argument("--json", action="store_true", help="print a JSON summary")
     _add_common(compare)
     compare.set_defaults(handler=run_compare_command)
@@ -219,10 +227,13 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
         raise InputError(f"{out}: exists and is not a folder")
     base = _settings(arguments)
     settings = (CompareSettings.quick if arguments.quick else CompareSettings.paper)(seed, names, base)
+    if arguments.table_seeds < 0:
+        raise InputError(f"--table-seeds must be >= 0, got {arguments.table_seeds}")
     settings = dataclasses.replace(
         settings,
         ramp=None if "ramp" in skip else settings.ramp,
         delay=None if "delay" in skip else settings.delay,
+        table_seeds=tuple(range(arguments.table_seeds)),
     )
     for profile, speed in settings.conditions:
         check_condition(profile, speed)
@@ -265,8 +276,9 @@ def run_calibrate_command(arguments: argparse.Namespace) -> int:
     if out.is_dir():
         raise InputError(f"{out}: is a folder, expected a file name")
     settings = _settings(arguments)
-    damper = load_damper(arguments.damper)
-    calibration = calibrate_track(arguments.target, range(arguments.seeds), damper=damper, settings=settings)
+    load_damper(arguments.damper)  # checks the file before the runs
+    # the file, not the model: the calibration records the damper file and its sha256
+    calibration = calibrate_track(arguments.target, range(arguments.seeds), damper=arguments.damper, settings=settings)
     write_text_atomic(out, track_file_text(calibration, settings))
     if arguments.json:
         print(json.dumps(calibration.as_dict(), indent=2))

@@ -734,6 +734,8 @@ class CompareSettings:
     signals : what is kept for Figs. 18-19
     ramp : speed ramp settings, or None to skip it
     delay : delay study settings, or None to skip it
+    table_seeds : seeds of the index table over several tracks (:func:`seed_table`: indices_by_seed.csv,
+        indices_mean.csv, rankings.csv); () for none
     """
 
     conditions: tuple[tuple[str, float], ...]
@@ -743,6 +745,7 @@ class CompareSettings:
     signals: SignalSettings
     ramp: SpeedRampSettings | None
     delay: DelayStudySettings | None
+    table_seeds: tuple[int, ...] = ()
 
     @classmethod
     def paper(
@@ -789,6 +792,7 @@ class CompareSettings:
             "signals": dataclasses.asdict(self.signals),
             "ramp": dataclasses.asdict(self.ramp) if self.ramp else None,
             "delay": dataclasses.asdict(self.delay) if self.delay else None,
+            "table_seeds": list(self.table_seeds),
         }
 
 
@@ -802,6 +806,7 @@ class CompareResult:
     time_histories: Any
     speed_ramp: Any
     delay: Any
+    seed_table: Any = None
 
 
 def run_compare(
@@ -845,6 +850,16 @@ def run_compare(
             settings.seed,
             progress=(lambda done, count: progress(f"delay study {done}/{count}")) if progress else None,
         )
+    seeds_frame = None
+    if settings.table_seeds:
+        seeds_frame = seed_table(
+            settings.conditions,
+            settings.strategies,
+            settings.table_seeds,
+            damper,
+            settings.evaluation,
+            progress=(lambda done, count: progress(f"seed table {done}/{count}")) if progress else None,
+        )
     return CompareResult(
         table=IndexTable(tuple(rows)),
         moving_sperling=pandas.concat(parts["moving_sperling"], ignore_index=True),
@@ -852,7 +867,103 @@ def run_compare(
         time_histories=pandas.concat(parts["time_histories"], ignore_index=True),
         speed_ramp=speed_ramp_frame,
         delay=delay_frame,
+        seed_table=seeds_frame,
     )
+
+
+# --------------------------------------------------------------------------------------------------------------
+# The index table over several seeds (docs/evaluation.md's Tables 2-4 are its means)
+
+# The strategies the paper tested (it has no PDD) and its semi-active ones (the jerk comparison of section 6).
+PAPER_STRATEGIES = ("soft", "hard", "sh", "add", "shadd", "efc")
+PAPER_SEMI_ACTIVE = ("sh", "add", "shadd", "efc")
+INDEX_COLUMNS = ("sperling", "jerk_rms_m_per_s3", "deflection_rms_mm", "track_shift_force_max_kN")
+
+
+def seed_table(
+    conditions: Sequence[tuple[str, float]],
+    strategies: Sequence[str],
+    seeds: Sequence[int],
+    damper: DamperModel | None = None,
+    settings: EvaluationSettings | None = None,
+    progress: Callable[[int, int], None] | None = None,
+):
+    """The index table on each seed's track: one row per (seed, profile, speed, strategy) (indices_by_seed.csv).
+
+    Every strategy of a seed and condition runs on the same track (common random numbers), so differences between
+    strategies are not blurred by the track scatter between seeds.
+    """
+    import pandas
+
+    from efclab.simulate.evaluation import evaluate_conditions
+
+    damper = damper if damper is not None else load_damper(None)
+    seeds = tuple(int(seed) for seed in seeds)
+    total = len(seeds) * len(conditions) * len(strategies)
+    frames = []
+    for number, seed in enumerate(seeds):
+        done = number * len(conditions) * len(strategies)
+
+        def report(count: int, _total: int, done: int = done) -> None:
+            if progress is not None:
+                progress(done + count, total)
+
+        frame = evaluate_conditions(conditions, strategies, seed, damper, settings, progress=report).to_pandas()
+        frame.insert(0, "seed", seed)
+        frames.append(frame)
+    return pandas.concat(frames, ignore_index=True)
+
+
+def seed_means(frame):
+    """Mean and standard deviation over the seeds per (profile, speed, strategy), and the change of the means
+    against soft in % (positive: better), as in Tables 2-4 (indices_mean.csv)."""
+    import pandas
+
+    keys = ["profile", "speed_km_per_h", "strategy"]
+    grouped = frame.groupby(keys, sort=False)[list(INDEX_COLUMNS)]
+    means = grouped.mean()
+    deviations = grouped.std(ddof=1).add_suffix("_std")
+    table = pandas.concat([means, deviations], axis=1).reset_index()
+    for name in INDEX_COLUMNS:
+        soft = table.loc[table["strategy"] == "soft"].set_index(["profile", "speed_km_per_h"])[name]
+        conditions = zip(table["profile"], table["speed_km_per_h"], strict=True)
+        reference = np.array([soft.get(condition, math.nan) for condition in conditions])
+        table[f"{name}_change_percent"] = 100.0 * (reference - table[name]) / reference
+    table["seeds"] = grouped.size().to_numpy()
+    return table
+
+
+def seed_rankings(frame):
+    """How often each strategy is lowest (or highest) in an index over the runs (seed x condition) of a seed table
+    (rankings.csv: criterion, strategy, runs, of_runs).
+
+    Criteria: ``lowest <index>`` among all strategies of the table, ``lowest <index>, paper's strategies`` (no
+    PDD), ``lowest jerk, paper's semi-active`` (SH, ADD, SH-ADD, EFC), ``highest deflection, paper's strategies``.
+    """
+    import pandas
+
+    criteria: list[tuple[str, Sequence[str] | None, str, bool]] = []
+    for name in INDEX_COLUMNS:
+        criteria.append((f"lowest {name}", None, name, False))
+        criteria.append((f"lowest {name}, paper's strategies", PAPER_STRATEGIES, name, False))
+    criteria.append(("lowest jerk_rms_m_per_s3, paper's semi-active", PAPER_SEMI_ACTIVE, "jerk_rms_m_per_s3", False))
+    criteria.append(("highest deflection_rms_mm, paper's strategies", PAPER_STRATEGIES, "deflection_rms_mm", True))
+    rows = []
+    runs = list(frame.groupby(["seed", "profile", "speed_km_per_h"], sort=False))
+    for label, subset, name, highest in criteria:
+        counts: dict[str, int] = {}
+        counted = 0
+        for _, run in runs:
+            candidates = run if subset is None else run[run["strategy"].isin(subset)]
+            if candidates.empty:
+                continue
+            index = candidates[name].idxmax() if highest else candidates[name].idxmin()
+            winner = str(candidates.loc[index, "strategy"])
+            counts[winner] = counts.get(winner, 0) + 1
+            counted += 1
+        for strategy, count in sorted(counts.items(), key=lambda item: -item[1]):
+            rows.append({"criterion": label, "strategy": strategy, "runs": count, "of_runs": counted})
+    return pandas.DataFrame(rows, columns=["criterion", "strategy", "runs", "of_runs"])
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -865,6 +976,9 @@ COMPARE_FILES = {
     "time_histories": "time_histories.csv",
     "speed_ramp": "speed_ramp.csv",
     "delay": "delay.csv",
+    "indices_by_seed": "indices_by_seed.csv",
+    "indices_mean": "indices_mean.csv",
+    "rankings": "rankings.csv",
 }
 
 
@@ -890,6 +1004,9 @@ def write_compare(result: CompareResult, folder, figures: bool = True) -> list:
         "time_histories": result.time_histories,
         "speed_ramp": result.speed_ramp,
         "delay": result.delay,
+        "indices_by_seed": result.seed_table,
+        "indices_mean": None if result.seed_table is None else seed_means(result.seed_table),
+        "rankings": None if result.seed_table is None else seed_rankings(result.seed_table),
     }
     written = []
     for key, frame in frames.items():

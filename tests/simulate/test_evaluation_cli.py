@@ -94,5 +94,11 @@ def test_calibrate_track_writes_a_file_that_gives_the_target(tmp_path, capsys):
     assert payload["mean_sperling"] == pytest.approx(2.25, rel=1e-3)
     track = ev.read_track_settings(out)
     assert track.amplitude_factor == pytest.approx(payload["amplitude_factor"])
+    # calibrated on the default damper, the MR damper's shipped file, which the track file names with its hash
+    from efclab.fileio import sha256_of_file
+
+    assert payload["damper_file"] == "damper/mr_damper.json"
+    assert payload["damper_sha256"] == sha256_of_file(ev.default_damper_file())
+    assert f'damper_sha256 = "{payload["damper_sha256"]}"' in out.read_text(encoding="utf-8")
     settings = ev.EvaluationSettings(track=track)
     assert ev.evaluate_indices("lm", 80.0, "soft", seed=0, settings=settings).sperling == pytest.approx(2.25, rel=1e-3)

@@ -179,3 +179,59 @@ def test_compare_files_are_what_the_report_reads(tmp_path, ramp_frame, delay_fra
     assert moving["time_s"].max() <= 5.0 - 2.0 + 1e-9  # 4 s windows centred inside the 5 s record
     assert data.content["spectra"]["frequency_Hz"].max() <= 10.0
     assert data.content["speed_ramp"] is not None and data.content["delay"] is not None
+
+
+def test_seed_table_means_and_rankings_count_each_run(tmp_path):
+    """indices_mean.csv and rankings.csv from a hand-made seed table: means, sample standard deviations and the
+    change of the means against soft as in Tables 2-4; per run (seed x condition) one winner per criterion, PDD
+    left out of the paper's criteria."""
+    import pandas
+
+    rows = []
+    values = {  # (seed, strategy) -> sperling, jerk, deflection, force
+        (0, "soft"): (2.0, 3.0, 4.0, 10.0),
+        (0, "sh"): (1.8, 5.0, 2.0, 11.0),
+        (0, "pdd"): (1.7, 2.0, 6.0, 12.0),
+        (0, "efc"): (1.9, 4.0, 5.0, 9.0),
+        (1, "soft"): (2.2, 3.2, 4.2, 10.5),
+        (1, "sh"): (2.3, 5.1, 2.1, 11.5),
+        (1, "pdd"): (2.4, 2.2, 6.2, 12.5),
+        (1, "efc"): (2.1, 4.2, 5.2, 9.5),
+    }
+    for (seed, strategy), (sperling, jerk, deflection, force) in values.items():
+        rows.append(
+            {
+                "seed": seed,
+                "profile": "lm",
+                "speed_km_per_h": 80.0,
+                "strategy": strategy,
+                "sperling": sperling,
+                "jerk_rms_m_per_s3": jerk,
+                "deflection_rms_mm": deflection,
+                "track_shift_force_max_kN": force,
+            }
+        )
+    frame = pandas.DataFrame(rows)
+    means = ex.seed_means(frame).set_index("strategy")
+    assert means.loc["soft", "sperling"] == pytest.approx(2.1)
+    assert means.loc["efc", "sperling"] == pytest.approx(2.0)
+    assert means.loc["efc", "sperling_std"] == pytest.approx(math.sqrt(0.02))
+    assert means.loc["efc", "sperling_change_percent"] == pytest.approx(100 * 0.1 / 2.1)
+    assert means.loc["soft", "deflection_rms_mm_change_percent"] == pytest.approx(0.0)
+    assert int(means.loc["efc", "seeds"]) == 2
+    rankings = ex.seed_rankings(frame)
+
+    def count(criterion, strategy):
+        selected = rankings[(rankings["criterion"] == criterion) & (rankings["strategy"] == strategy)]
+        return int(selected["runs"].sum())
+
+    assert count("lowest sperling", "pdd") == 1 and count("lowest sperling", "efc") == 1
+    assert count("lowest sperling, paper's strategies", "sh") == 1
+    assert count("lowest sperling, paper's strategies", "efc") == 1
+    assert count("lowest jerk_rms_m_per_s3", "pdd") == 2
+    assert count("lowest jerk_rms_m_per_s3, paper's semi-active", "efc") == 2
+    assert count("highest deflection_rms_mm, paper's strategies", "efc") == 2
+    assert set(rankings["of_runs"]) == {2}
+    result = ex.CompareResult(ev.IndexTable(()), None, None, None, None, None, seed_table=frame)
+    written = ex.write_compare(result, tmp_path, figures=False)
+    assert {path.name for path in written} == {"indices.csv", "indices_by_seed.csv", "indices_mean.csv", "rankings.csv"}

@@ -248,9 +248,22 @@ def test_conditions_are_checked():
 
 
 def test_shipped_calibration_reproduces_its_statement():
-    """The shipped track file gives soft on the LM wheel at 80 km/h the paper's 2.29 as the mean over seeds 0-7,
-    every seed within the paper's 2.2-2.4 range."""
-    values = [ev.evaluate_indices("lm", 80.0, "soft", seed=seed).sperling for seed in range(8)]  # default damper
+    """The default damper is the identified MR damper; the shipped track file was calibrated on that very file
+    (its sha256) and gives soft on the LM wheel at 80 km/h the paper's 2.29 as the mean over seeds 0-7, every
+    seed within 2.15-2.45 (the paper's range is 2.2-2.4 for its one run)."""
+    import tomllib
+
+    from efclab.fileio import data_file, sha256_of_file
+    from efclab.models.damper.mr_damper import MRDamperModel
+
+    damper = ev.default_damper()
+    assert ev.DEFAULT_DAMPER == "mr" and isinstance(damper, MRDamperModel)
+    meta = tomllib.loads(data_file(*ev.TRACK_FILE).read_text(encoding="utf-8"))["meta"]
+    assert meta["damper_file"] == "damper/mr_damper.json", "the track was not calibrated on the default damper"
+    assert meta["damper_sha256"] == sha256_of_file(ev.default_damper_file()), (
+        "the damper file changed since the track was calibrated: rerun the refresh of docs/evaluation.md"
+    )
+    values = [ev.evaluate_indices("lm", 80.0, "soft", seed=seed, damper=damper).sperling for seed in range(8)]
     assert np.mean(values) == pytest.approx(ev.PAPER_SOFT_LM_80_SPERLING, rel=2e-3)
     assert 2.15 < min(values) and max(values) < 2.45
 
