@@ -148,9 +148,9 @@ class EvaluationSettings:
     lead_in_s : simulated before the evaluation and discarded, s (docs/evaluation.md: why 20 s)
     fade_in_s : the irregularity fades in (raised cosine) over the first fade_in_s of running, s
     control_step_s : the controllers' step, s (1 ms, as the paper's HIL)
-    substeps : RK4 substeps per control step; None (default): the fewest that keep |lambda|*h <= 2 for the
-        fastest eigenvalue of the vehicle and the damper (:func:`stable_substeps`; docs/evaluation.md: at
-        80-100 km/h one substep gives every index within 0.001 % of eight)
+    substeps : RK4 substeps per control step; None (default): the fewest that keep |lambda|*h <= 2.5 for the
+        fastest eigenvalue of the vehicle and of the damper at 0.2 m/s deflection rate, each run checked
+        afterwards against its peak deflection rate (:func:`stable_substeps`, :data:`SUBSTEP_DEFLECTION_RATE_M_PER_S`)
     cutoff_Hz : the sensing chain's Butterworth cut-off, Hz, or None for no filter
     delay_s : extra delay in the sensing chain, s (whole control steps)
     noise : add white measurement noise of the ``noise_*`` standard deviations, drawn from the seed
@@ -340,25 +340,40 @@ def load_damper(path: str | Path | None) -> DamperModel:
     raise InputError(f"{path}: unknown damper file type '{path.suffix}' (.toml: ideal damper, .json: MR damper)")
 
 
-def damper_rate_per_s(damper: DamperModel) -> float:
+def damper_rate_per_s(damper: DamperModel, deflection_rate_m_per_s: float | None = None) -> float:
     """The fastest rate of a damper's own dynamics, 1/s (0 if it does not say).
 
-    The ideal damper's Maxwell element relaxes at k_m/c, fastest at c_min; other models may offer
-    ``fastest_rate_per_s``.
+    The ideal damper's Maxwell element relaxes at k_m/c, fastest at c_min, whatever the motion. The MR damper
+    offers ``fastest_rate_per_s``, taken at its design velocity (0.3 m/s): its Bouc-Wen z relaxes at about
+    2|v|/z_y, in proportion to the deflection rate v, so at another ``deflection_rate_m_per_s`` the rate is
+    scaled in proportion (measured: 2256, 4520, 6783 1/s at 0.1, 0.2, 0.3 m/s, 1 A — proportional within 0.2 %;
+    at 0 A the rate grows a little faster than v, so the scaling from 0.3 m/s overestimates), never below the
+    current lag's 1/T_p.
     """
     from efclab.models.damper.ideal_damper import IdealDamper
 
     if isinstance(damper, IdealDamper):
         return damper.series_stiffness_N_per_m / damper.minimum_damping_Ns_per_m
-    return float(getattr(damper, "fastest_rate_per_s", 0.0) or 0.0)
+    fastest = float(getattr(damper, "fastest_rate_per_s", 0.0) or 0.0)
+    if deflection_rate_m_per_s is None or not hasattr(damper, "lag"):
+        return fastest
+    from efclab.models.damper.mr_damper import DESIGN_VELOCITY_M_PER_S
+
+    lag_rates = [1.0 / value for value in damper.lag.pole_time_constants_s]
+    return max([fastest * abs(deflection_rate_m_per_s) / DESIGN_VELOCITY_M_PER_S, *lag_rates])
 
 
 # RK4 is stable for |lambda|*h < 2.785 on the negative real axis and < 2.62 anywhere in the left half-plane (the
-# smallest radius of its stability region there); 2.5 keeps a margin below both. The damper's rate is taken at
-# 0.3 m/s, about 3x the largest deflection rate of the evaluations (0.11 m/s at LM 100 km/h with EFC). Measured:
-# with 3 instead of 4 substeps the front-floor acceleration and damper force of that run differ from a
-# 16-substep run by 2e-6 and 3e-6 (relative RMS; 1.4e-6 and 2e-6 with 4).
+# smallest radius of its stability region there); 2.5 keeps a margin below both.
 STABLE_RATE_STEP_PRODUCT = 2.5
+
+# The evaluations choose their substeps for the damper's stiffness at this deflection rate, and check each run's
+# peak deflection rate against it afterwards (rerun with more substeps if it was exceeded; run_evaluation). The 28
+# runs of the four conditions peak at 0.05-0.165 m/s (PDD, worn wheel, 100 km/h), so with the MR damper 2 substeps
+# of 0.5 ms serve them (stable up to about 0.22 m/s). Measured against 3 and 12 substeps: Sperling, jerk and
+# deflection equal to 6 digits, except the switching strategies ADD and SH-ADD, whose switching instants move
+# (up to 0.13 % in Sperling at LM 100 km/h).
+SUBSTEP_DEFLECTION_RATE_M_PER_S = 0.2
 
 
 @functools.lru_cache(maxsize=32)
@@ -373,10 +388,28 @@ def vehicle_rate_per_s(profile: str, speed_km_per_h: float) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(state_matrix(mass, damping, vehicle.stiffness)))))
 
 
-def stable_substeps(profile: str, speed_km_per_h: float, damper: DamperModel, control_step_s: float) -> int:
-    """The fewest RK4 substeps per control step with |lambda|*h <= 2 for the vehicle and the damper."""
-    rate = max(vehicle_rate_per_s(profile, float(speed_km_per_h)), damper_rate_per_s(damper))
+def stable_substeps(
+    profile: str,
+    speed_km_per_h: float,
+    damper: DamperModel,
+    control_step_s: float,
+    deflection_rate_m_per_s: float | None = None,
+) -> int:
+    """The fewest RK4 substeps per control step with |lambda|*h <= 2.5 for the vehicle and the damper.
+
+    ``deflection_rate_m_per_s``: the largest deflection rate the damper's rate is taken at (None: its design
+    velocity, the conservative choice for runs that are not checked afterwards).
+    """
+    rate = max(vehicle_rate_per_s(profile, float(speed_km_per_h)), damper_rate_per_s(damper, deflection_rate_m_per_s))
     return max(1, math.ceil(rate * control_step_s / STABLE_RATE_STEP_PRODUCT - 1e-9))
+
+
+def peak_deflection_rate_m_per_s(result) -> float:
+    """The largest |deflection rate| across the dampers of a closed-loop result, m/s."""
+    names = [
+        name for name in result.outputs if name.startswith("damper_") and name.endswith("_deflection_rate_m_per_s")
+    ]
+    return float(max(np.max(np.abs(result.outputs[name])) for name in names))
 
 
 def describe_damper(damper: DamperModel) -> str:
@@ -601,7 +634,9 @@ def compiled_condition(
     from efclab.simulate.closed_loop import ClosedLoop, CompiledSimulator
 
     vehicle = condition_vehicle(profile, float(speed_km_per_h))
-    substeps = settings.substeps or stable_substeps(profile, speed_km_per_h, damper, settings.control_step_s)
+    substeps = settings.substeps or stable_substeps(
+        profile, speed_km_per_h, damper, settings.control_step_s, SUBSTEP_DEFLECTION_RATE_M_PER_S
+    )
     structure = (strategy_name, _damper_key(damper), substeps, settings.structure_key())
     key = (profile, float(speed_km_per_h), *structure)
     with _CACHE_LOCK:
@@ -784,6 +819,44 @@ class EvaluationRun:
         return self.result.time_s[self.window] - self.settings.lead_in_s
 
 
+def _simulate_stably(compiled, profile, speed_km_per_h, strategy_name, damper, settings, track, noise, values):
+    """Run a compiled condition; rerun with more substeps if its peak deflection rate needed them.
+
+    The substeps of ``compiled`` are stable up to :data:`SUBSTEP_DEFLECTION_RATE_M_PER_S`; a run that went
+    faster (or diverged, which an unstable step would cause) is repeated with the substeps its peak needs (x1.25
+    margin; a diverged run: those of the damper's design velocity, at least twice as many). A run that still
+    diverges raises.
+    """
+    from efclab.errors import SimulationDivergedError
+
+    substeps = compiled.loop.settings.substeps
+    try:
+        result = compiled.simulator.simulate(track, noise=noise, parameters=values)
+    except SimulationDivergedError:
+        if settings.substeps:
+            raise
+        result = None
+    if settings.substeps:
+        return result
+    dt = settings.control_step_s
+    if result is None:
+        needed = max(2 * substeps, stable_substeps(profile, speed_km_per_h, damper, dt))
+        reason = "the run diverged"
+    else:
+        peak = peak_deflection_rate_m_per_s(result)
+        needed = stable_substeps(profile, speed_km_per_h, damper, dt, 1.25 * peak)
+        if needed <= substeps:
+            return result
+        reason = f"its peak deflection rate {peak:.3f} m/s exceeds what {substeps} substeps keep stable"
+    logger.info(
+        "%s at %s %.0f km/h: %s; rerun with %d substeps", strategy_name, profile, speed_km_per_h, reason, needed
+    )
+    finer = compiled_condition(
+        profile, speed_km_per_h, strategy_name, damper, dataclasses.replace(settings, substeps=needed)
+    )
+    return finer.simulator.simulate(track, noise=noise, parameters=values)
+
+
 def run_evaluation(
     profile: str,
     speed_km_per_h: float,
@@ -810,7 +883,9 @@ def run_evaluation(
     track = condition_track_inputs(compiled.vehicle, seed, settings)
     steps = track.time_s.size - 1
     noise = measurement_noise(compiled.loop, seed, steps, settings)
-    result = compiled.simulator.simulate(track.values, noise=noise, parameters=values or None)
+    result = _simulate_stably(
+        compiled, profile, speed_km_per_h, strategy_name, damper, settings, track.values, noise, values or None
+    )
     numbers = indices_of_run(compiled.vehicle, result, track, settings)
     indices = EvaluationIndices(
         profile=profile,
