@@ -9,8 +9,8 @@ Prints, measured in this one run on one core:
 
 The closed loop is the evaluation's (efclab.simulate.evaluation): LM wheel, 80 km/h, the calibrated random track,
 30 Hz Butterworth sensing chain, 1 ms control step, RK4 substeps chosen by the stability rule. The damper is the
-evaluation's default (the ideal variable damper until the identified MR damper is committed); ``--damper
-FILE.json`` runs the MR damper (Bouc-Wen, current lag, x5 force scale, inverse model) from a damper file.
+evaluation's default, the identified MR damper (Bouc-Wen, current lag, x5 force scale, inverse model);
+``--damper FILE`` runs another (``data/damper/ideal_damper.toml``: the ideal variable damper).
 The reference is slow (a Python loop per step), so by default it runs 2 s of the same run and its time is scaled
 to 20 s (its cost per step is constant); ``--reference-seconds 20`` runs all of it.
 
@@ -83,6 +83,12 @@ def main() -> None:
         f"closed loop: full vehicle (21 DOF), EFC on both bogies, {steps} steps of "
         f"{settings.control_step_s * 1e3:g} ms, RK4 x {compiled.loop.settings.substeps}, "
         f"{compiled.loop.state_size} states"
+    )
+    peak = evaluation.peak_deflection_rate_m_per_s(result)
+    print(
+        f"substeps: chosen for {evaluation.SUBSTEP_DEFLECTION_RATE_M_PER_S:g} m/s deflection rate; this run peaks at "
+        f"{peak:.3f} m/s, which needs {evaluation.stable_substeps('lm', 80.0, damper, 1e-3, 1.25 * peak)} "
+        "(an evaluation reruns a run whose peak needs more)"
     )
     print(f"build + compile (or load from the disk cache): {build_s:.2f} s")
     print(
