@@ -46,6 +46,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="seconds of each sine test (after the warm-up) in the fit; 0: all of it (default 3.0)",
     )
     identify.add_argument("--force-scale", type=float, default=5.0, help="lab -> vehicle force factor (5)")
+    identify.add_argument(
+        "--max-seconds-per-start",
+        type=float,
+        default=20.0,
+        help="wall-time cap of one start of the Bouc-Wen fit, s (default %(default)g; a large value makes the "
+        "result independent of the machine's load, the iteration cap then stops a start)",
+    )
     identify.set_defaults(handler=_identify)
 
     validate = subparsers.add_parser(
@@ -81,6 +88,8 @@ def _identify(arguments: argparse.Namespace) -> int:
         raise InputError("--fit-duration-s must be >= 0")
     if not (math.isfinite(arguments.force_scale) and arguments.force_scale > 0):
         raise InputError("--force-scale must be positive")
+    if not (math.isfinite(arguments.max_seconds_per_start) and arguments.max_seconds_per_start > 0):
+        raise InputError("--max-seconds-per-start must be positive")
     if arguments.sweeps == [] and (arguments.step or arguments.validate):
         raise InputError("identify: --step/--validate given without SWEEP.csv files to fit")
     output = Path(arguments.out)
@@ -91,6 +100,7 @@ def _identify(arguments: argparse.Namespace) -> int:
             starts=arguments.starts,
             warm_up_s=arguments.warm_up_s,
             fit_duration_s=arguments.fit_duration_s or None,
+            max_seconds_per_start=arguments.max_seconds_per_start,
         ),
         force_scale=arguments.force_scale,
         seed=arguments.seed,

@@ -107,6 +107,9 @@ class HysteresisFitSettings:
     monotone : constrain F_y, c0 and c1 not to decrease with current anywhere in 0–1 A (a physical prior the
         free per-current fits support; without it the best quadratic c0 turns down above 0.85 A and the
         force, extrapolated beyond the tested velocities, stops rising with current: no inverse model)
+    thinning_degree : the shear-thinning post-yield damping c0 / sqrt(1 + (b v)^2) with b = 1/v_s the
+        exponential of a polynomial of this degree in current (0: one b for all currents); None: c0 linear
+        (Eq. 34 as published). Default 0, chosen on the held-out 3 Hz tests (docs/identify.md)
     """
 
     laws: Mapping[str, tuple[str, int]] = field(default_factory=lambda: dict(DEFAULT_LAWS))
@@ -122,6 +125,7 @@ class HysteresisFitSettings:
     start_spread: float = 0.5
     compiled: bool = True
     monotone: bool = True
+    thinning_degree: int | None = 0
 
     def __post_init__(self) -> None:
         unknown = sorted(set(self.laws) - set(CURRENT_DEPENDENT))
@@ -145,6 +149,10 @@ class HysteresisFitSettings:
             raise ValueError("HysteresisFitSettings.max_seconds_per_start must be positive")
         if not self.start_spread >= 0:
             raise ValueError("HysteresisFitSettings.start_spread must be >= 0")
+        if self.thinning_degree is not None and (
+            not isinstance(self.thinning_degree, int) or not 0 <= self.thinning_degree <= 2
+        ):
+            raise ValueError("HysteresisFitSettings.thinning_degree must be None or an integer in 0..2")
 
     def law(self, name: str) -> tuple[str, int]:
         form, degree = self.laws.get(name, ("polynomial", 0))
@@ -168,6 +176,7 @@ class HysteresisFitSettings:
             "start_spread": self.start_spread,
             "compiled": self.compiled,
             "monotone": self.monotone,
+            "thinning_degree": self.thinning_degree,
         }
 
 
@@ -259,6 +268,12 @@ class LawParameterisation:
         for name in CURRENT_DEPENDENT:
             names += [f"log_{name}@{i:g}A" for i in self.node_currents[name]]
         names += ["log_yield_displacement", "shape_ratio"]
+        self.thinning_node_currents = (
+            np.zeros(0) if settings.thinning_degree is None else np.linspace(0.0, 1.0, settings.thinning_degree + 1)
+        )
+        # b = 1/v_s relative to 1/(the largest tested velocity): b_ref v = 1 at the fastest sample
+        self.thinning_reference_s_per_m = 1.0 / scales.velocity_m_per_s
+        names += [f"log_c0_thinning@{i:g}A" for i in self.thinning_node_currents]
         if settings.fit_k0:
             names.append("k0_scaled")
         if settings.fit_k1:
@@ -282,6 +297,10 @@ class LawParameterisation:
             elif name.endswith("_scaled"):
                 lower.append(0.0)
                 upper.append(20.0)
+            elif name.startswith("log_c0_thinning"):
+                # from negligible (b v < 0.003 at the tested velocities) to v_s = a twentieth of them
+                lower.append(-6.0)
+                upper.append(3.0)
             else:
                 # F_y, c0, c1 within a factor e^-6 .. e^5 of their data-based reference
                 lower.append(-6.0)
@@ -315,6 +334,9 @@ class LawParameterisation:
         pieces["log_yield"] = theta[offset]
         pieces["shape_ratio"] = theta[offset + 1]
         offset += 2
+        count = self.thinning_node_currents.size
+        pieces["log_thinning"] = theta[offset : offset + count]
+        offset += count
         for name, fitted in (("k0", self.settings.fit_k0), ("k1", self.settings.fit_k1)):
             if fitted:
                 pieces[name] = theta[offset] * self.stiffness_reference_N_per_m
@@ -358,6 +380,10 @@ class LawParameterisation:
         yield_displacement = self.scales.yield_displacement_m * exp(pieces["log_yield"])
         ratio = pieces["shape_ratio"]
         gamma = 1.0 / (yield_displacement**2 * (1.0 + ratio))  # A = 1: z_y^2 = A/(gamma + xi)
+        thinning = 0.0 * pieces["log_yield"]
+        if self.thinning_node_currents.size:
+            coefficients = self._thinning_coefficients(pieces["log_thinning"])
+            thinning = exp(_dot(np.array([current_A**k for k in range(len(coefficients))]), coefficients))
         return HysteresisParameters(
             alpha_N_per_m=values["yield_force_N"] / yield_displacement,
             gamma_per_m2=gamma,
@@ -366,7 +392,15 @@ class LawParameterisation:
             c1_Ns_per_m=values["c1_Ns_per_m"],
             k0_N_per_m=pieces["k0"],
             k1_N_per_m=pieces["k1"],
+            c0_thinning_s_per_m=thinning,
         )
+
+    def _thinning_coefficients(self, log_nodes: Any) -> list[Any]:
+        """Coefficients (increasing powers) of log b through the node values of theta."""
+        nodes = self.thinning_node_currents
+        inverse = np.linalg.inv(np.vander(nodes, increasing=True))
+        values = [log_nodes[k] + math.log(self.thinning_reference_s_per_m) for k in range(nodes.size)]
+        return [_dot(inverse[k], values) for k in range(nodes.size)]
 
     def law(self, theta: np.ndarray) -> CurrentLaw:
         """The CurrentLaw (paper form: alpha, gamma, xi, c0, c1, k0, k1) of a numeric theta."""
@@ -384,6 +418,10 @@ class LawParameterisation:
         else:
             alpha = [c / yield_displacement for c in alpha]
         at_zero = self.parameters_at(theta, 0.0)
+        thinning: tuple[float, ...] = (0.0,)
+        if self.thinning_node_currents.size:
+            thinning = tuple(float(c) for c in self._thinning_coefficients(pieces["log_thinning"]))
+            exponential.append("c0_thinning_s_per_m")
         return CurrentLaw(
             alpha_N_per_m=tuple(alpha),
             gamma_per_m2=(float(at_zero.gamma_per_m2),),
@@ -392,6 +430,7 @@ class LawParameterisation:
             c1_Ns_per_m=tuple(coefficients["c1_Ns_per_m"]),
             k0_N_per_m=(max(float(pieces["k0"]), 0.0) + 0.0,),
             k1_N_per_m=(max(float(pieces["k1"]), 0.0) + 0.0,),
+            c0_thinning_s_per_m=thinning,
             exponential=tuple(sorted(exponential)),
         )
 
@@ -411,6 +450,10 @@ class LawParameterisation:
         names += ["yield_displacement_m", "shape_ratio_xi_over_gamma", "gamma_per_m2", "xi_per_m2"]
         units += ["m", "1", "1/m^2", "1/m^2"]
         values += [yield_displacement, pieces["shape_ratio"], gamma, pieces["shape_ratio"] * gamma]
+        for k, current in enumerate(self.thinning_node_currents):
+            names.append(f"c0_saturation_velocity_m_per_s(i={current:g} A)")
+            units.append("m/s")
+            values.append(exp(-pieces["log_thinning"][k]) / self.thinning_reference_s_per_m)
         for name, fitted in (("k0", self.settings.fit_k0), ("k1", self.settings.fit_k1)):
             if fitted:
                 names.append(f"{name}_N_per_m")
@@ -435,6 +478,7 @@ class LawParameterisation:
             at_nodes = np.interp(self.node_currents[name], currents, guesses[name])
             theta += list(np.log(at_nodes / self.references[name]))
         theta += [0.0, 0.0]
+        theta += [0.0] * self.thinning_node_currents.size
         theta += [0.02] * (int(self.settings.fit_k0) + int(self.settings.fit_k1))
         return np.asarray(theta)
 
@@ -457,8 +501,12 @@ INTERNAL_DISPLACEMENT_SCALE_M = 1.0e-2
 _PLACEHOLDER = "efclab_identify_sample"
 
 
+# alpha, gamma, xi, c0, c1, k0, k1, c0_thinning (f = 0: see docs/identify.md)
+PACKED_PARAMETERS = 8
+
+
 def _sample_function(substeps: int, sample_time_s: float):
-    """casadi.Function (scaled state, [x0, x1, v0, v1], parameters [7]) -> (scaled next state, force there).
+    """casadi.Function (scaled state, [x0, x1, v0, v1], parameters [8]) -> (scaled next state, force there).
 
     RK4 with ``substeps`` steps per sample, the motion interpolated linearly within the sample.
     """
@@ -466,8 +514,8 @@ def _sample_function(substeps: int, sample_time_s: float):
 
     state_scaled = casadi.SX.sym("state", 2)
     motion = casadi.SX.sym("motion", 4)
-    packed = casadi.SX.sym("parameters", 7)
-    p = HysteresisParameters(*(packed[k] for k in range(7)))
+    packed = casadi.SX.sym("parameters", PACKED_PARAMETERS)
+    p = HysteresisParameters(*(packed[k] for k in range(7)), c0_thinning_s_per_m=packed[7])
     yield_displacement = 1.0 / casadi.sqrt(p.gamma_per_m2 + p.xi_per_m2)
     scale = casadi.vertcat(yield_displacement, INTERNAL_DISPLACEMENT_SCALE_M)
     x0, x1, v0, v1 = (motion[j] for j in range(4))
@@ -518,7 +566,14 @@ def _pack(p: HysteresisParameters):
     import casadi
 
     return casadi.vertcat(
-        p.alpha_N_per_m, p.gamma_per_m2, p.xi_per_m2, p.c0_Ns_per_m, p.c1_Ns_per_m, p.k0_N_per_m, p.k1_N_per_m
+        p.alpha_N_per_m,
+        p.gamma_per_m2,
+        p.xi_per_m2,
+        p.c0_Ns_per_m,
+        p.c1_Ns_per_m,
+        p.k0_N_per_m,
+        p.k1_N_per_m,
+        p.c0_thinning_s_per_m,
     )
 
 

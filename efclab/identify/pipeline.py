@@ -147,9 +147,9 @@ class IdentificationResult:
             "description": "MR damper identified by efclab identify: modified Bouc-Wen (Eq. 34) + lag G(s) (Eq. 35)",
             "model": self.model.to_json(),
             "parameters": parameters,
-            "hysteresis_fit": self.hysteresis.to_json(),
+            "hysteresis_fit": _with_data_relative_files(self.hysteresis.to_json(), "tests"),
             "lag_fit": lag_json,
-            "validation": [figure.to_json() for figure in self.validation],
+            "validation": [_with_data_relative_files(figure.to_json()) for figure in self.validation],
             "physics": self.physics,
             "manifest": self._manifest(),
         }
@@ -157,11 +157,8 @@ class IdentificationResult:
     def _manifest(self) -> dict[str, Any]:
         """The run's manifest; shipped inputs are named relative to the data folder ("data/...")."""
         record = manifest(self.command, self.settings.to_json(), list(self.input_files), self.settings.seed)
-        shipped = data_directory().resolve()
         for entry in record["inputs"]:
-            path = Path(entry["file"]).resolve()
-            if path.is_relative_to(shipped):
-                entry["file"] = "data/" + path.relative_to(shipped).as_posix()
+            entry["file"] = data_relative(entry["file"])
         return record
 
     def write(self, path: str | os.PathLike[str]) -> Path:
@@ -233,6 +230,20 @@ class IdentificationResult:
 
     def _all_tests(self) -> list[DamperTest]:
         return [*self.fit_tests, *self.validation_tests, *self.step_tests]
+
+
+def data_relative(path: str | os.PathLike[str]) -> str:
+    """A shipped file as "data/<path in the data folder>" (the same on every machine); any other path as given."""
+    resolved = Path(path).resolve()
+    shipped = data_directory().resolve()
+    return "data/" + resolved.relative_to(shipped).as_posix() if resolved.is_relative_to(shipped) else str(path)
+
+
+def _with_data_relative_files(record: dict[str, Any], key: str | None = None) -> dict[str, Any]:
+    """The record with its "file" (or the "file" of each entry under ``key``) made data-relative."""
+    if key is not None:
+        return {**record, key: [_with_data_relative_files(entry) for entry in record[key]]}
+    return {**record, "file": data_relative(record["file"])} if record.get("file") else record
 
 
 def _write_csv(frame, path: Path) -> Path:

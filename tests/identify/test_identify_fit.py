@@ -11,15 +11,18 @@ from efclab.identify.lag_fit import LagFitSettings, fit_lag
 from efclab.identify.synthetic import PAPER_LAG, StepTestDesign, sine_tests, step_tests
 from efclab.models.damper.mr_damper import CurrentLaw
 
-# A law of the identified kind (alpha quadratic, c0 exp-quadratic, c1 exp-linear in current, z_y ~ 0.1 mm).
+# A law of the identified kind (alpha quadratic, c0 exp-quadratic, c1 exp-linear in current, z_y ~ 0.1 mm,
+# shear-thinning c0 with v_s = 1/b = 40 mm/s).
+TRUE_SATURATION_VELOCITY_M_PER_S = 0.04
 TRUE_LAW = CurrentLaw(
-    alpha_N_per_m=(1.6e6, 1.1e7, -2.0e6),
+    alpha_N_per_m=(1.5e6, 1.0e7, -2.7e6),
     gamma_per_m2=(1.4e8,),
     xi_per_m2=(-1.5e7,),
-    c0_Ns_per_m=(6.7, 4.7, -2.2),
+    c0_Ns_per_m=(7.6, 4.6, -2.3),
     c1_Ns_per_m=(9.0, 3.0),
     k1_N_per_m=(750.0,),
-    exponential=("c0_Ns_per_m", "c1_Ns_per_m"),
+    c0_thinning_s_per_m=(float(np.log(1.0 / TRUE_SATURATION_VELOCITY_M_PER_S)),),
+    exponential=("c0_Ns_per_m", "c1_Ns_per_m", "c0_thinning_s_per_m"),
 )
 
 
@@ -34,7 +37,8 @@ def recovered():
 def test_the_fit_reproduces_its_own_noisy_data(recovered):
     # 1 % white noise caps the fit at ~99 %
     assert all(98.5 < figure.fit_percent < 99.2 for figure in recovered.tests)
-    assert all(start.success for start in recovered.starts)
+    # the data-based start converges (a perturbed start may stall: that is what several starts are for)
+    assert recovered.starts[0].success and recovered.best_start is recovered.starts[0]
 
 
 @pytest.mark.parametrize(
@@ -56,6 +60,12 @@ def test_standard_errors_cover_the_truth(recovered):
     assert entry["standard_error"] > 0
     assert abs(entry["value"] - true_yield) < 5 * entry["standard_error_autocorrelation_corrected"]
     assert abs(entry["value"] - true_yield) < 0.05 * true_yield
+
+
+def test_shear_thinning_velocity_is_recovered(recovered):
+    entry = next(p for p in recovered.physical_parameters if p["name"].startswith("c0_saturation_velocity"))
+    assert abs(entry["value"] - TRUE_SATURATION_VELOCITY_M_PER_S) < 0.05 * TRUE_SATURATION_VELOCITY_M_PER_S
+    assert recovered.law.value("c0_thinning_s_per_m", 0.5) == pytest.approx(1.0 / entry["value"], rel=1e-9)
 
 
 def test_lag_t90_is_recovered_within_2_ms():

@@ -3,9 +3,13 @@
 
 Hysteresis (x = x_m the piston displacement = the secondary deflection y_cf, y = x_c1 the internal displacement)::
 
-    (c0 + c1) dy/dt = alpha z + k0 (x - y) + c0 dx/dt
+    (c0e + c1) dy/dt = alpha z + k0 (x - y) + c0e dx/dt,    c0e = c0 / sqrt(1 + (b dx/dt)^2)
     dz/dt = -gamma |u| z|z| - xi u z^2 + A u,      u = dx/dt - dy/dt
     F = c1 dy/dt + k1 x + f tanh(kf x)
+
+c0e is a shear-thinning extension of Eq. 34 (b = ``c0_thinning_s_per_m`` = 1/v_s; b = 0 is the paper's linear
+c0): the post-yield viscous force c0e dx/dt saturates towards c0 v_s at high piston velocity, as the 5 mm 3 Hz
+rig tests show (docs/identify.md §3). It depends on the input dx/dt only, so it adds no state or stiffness.
 
 with n = 2 written as z|z| (no |z|^(n-1) at z = 0, whose derivative is NaN in automatic differentiation) and
 A = 1 fixed (A is redundant with alpha, gamma and xi: rescaling z leaves F unchanged; with A = 1, z is a
@@ -64,13 +68,20 @@ HYSTERESIS_PARAMETERS = (
     ("k1_N_per_m", "N/m"),
     ("f_N", "N"),
     ("kf_per_m", "1/m"),
+    ("c0_thinning_s_per_m", "s/m"),
 )
+# Parameters a damper file may leave out (older files): their default makes the model what it was without them.
+OPTIONAL_PARAMETER_DEFAULTS = {"c0_thinning_s_per_m": 0.0}
 A_FIXED = 1.0
 
 
 @dataclass(frozen=True)
 class HysteresisParameters:
-    """Eq. 34's parameters at one current (numbers or CasADi symbols); A = 1 and n = 2 are fixed."""
+    """Eq. 34's parameters at one current (numbers or CasADi symbols); A = 1 and n = 2 are fixed.
+
+    ``c0_thinning_s_per_m`` (b = 1/v_s) makes the post-yield viscous term shear-thinning: c0 is replaced by
+    c0 / sqrt(1 + (b dx/dt)^2), so c0 dx/dt saturates at c0 v_s at high piston velocity (b = 0: Eq. 34 as is).
+    """
 
     alpha_N_per_m: Any
     gamma_per_m2: Any
@@ -81,11 +92,22 @@ class HysteresisParameters:
     k1_N_per_m: Any
     f_N: Any = 0.0
     kf_per_m: Any = 1.0
+    c0_thinning_s_per_m: Any = 0.0
+
+
+def effective_c0(operations: Operations, v: Any, p: HysteresisParameters) -> Any:
+    """c0 / sqrt(1 + (b v)^2), N*s/m: the shear-thinning post-yield damping at piston velocity v (b = 1/v_s).
+
+    A function of the input v only (no state), smooth at v = 0 and AD-safe; c0_eff v rises monotonically
+    with |v| towards c0 v_s.
+    """
+    return p.c0_Ns_per_m / operations.sqrt(1.0 + (p.c0_thinning_s_per_m * v) ** 2)
 
 
 def internal_rate(operations: Operations, z: Any, y: Any, x: Any, v: Any, p: HysteresisParameters) -> Any:
-    """dy/dt = (alpha z + k0 (x - y) + c0 v) / (c0 + c1), m/s."""
-    return (p.alpha_N_per_m * z + p.k0_N_per_m * (x - y) + p.c0_Ns_per_m * v) / (p.c0_Ns_per_m + p.c1_Ns_per_m)
+    """dy/dt = (alpha z + k0 (x - y) + c0_eff v) / (c0_eff + c1), m/s (c0_eff: :func:`effective_c0`)."""
+    c0 = effective_c0(operations, v, p)
+    return (p.alpha_N_per_m * z + p.k0_N_per_m * (x - y) + c0 * v) / (c0 + p.c1_Ns_per_m)
 
 
 def hysteresis_rates(operations: Operations, z: Any, y: Any, x: Any, v: Any, p: HysteresisParameters) -> tuple:
@@ -132,6 +154,7 @@ class CurrentLaw:
     k1_N_per_m: tuple[float, ...] = (0.0,)
     f_N: tuple[float, ...] = (0.0,)
     kf_per_m: tuple[float, ...] = (1.0,)
+    c0_thinning_s_per_m: tuple[float, ...] = (0.0,)
     exponential: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -152,7 +175,7 @@ class CurrentLaw:
         for name in ("alpha_N_per_m", "gamma_per_m2", "c0_Ns_per_m", "c1_Ns_per_m"):
             if np.any(values[name] <= 0.0):
                 raise ValueError(f"CurrentLaw.{name} must be positive over 0–1 A")
-        for name in ("k0_N_per_m", "k1_N_per_m", "f_N"):
+        for name in ("k0_N_per_m", "k1_N_per_m", "f_N", "c0_thinning_s_per_m"):
             if np.any(values[name] < 0.0):
                 raise ValueError(f"CurrentLaw.{name} must be non-negative over 0–1 A")
         if np.any(np.abs(values["xi_per_m2"]) > values["gamma_per_m2"]):
@@ -499,7 +522,10 @@ class MRDamperModel(DamperModel):
     def to_json(self) -> dict[str, Any]:
         return {
             "hysteresis": {
-                "equation": "paper Eq. 34, n = 2 (z|z|), A = 1 fixed, m_b = 0; parameters polynomial in current",
+                "equation": (
+                    "paper Eq. 34, n = 2 (z|z|), A = 1 fixed, m_b = 0; parameters polynomial in current; "
+                    "c0 shear-thinning: c0 / sqrt(1 + (c0_thinning * dx/dt)^2)"
+                ),
                 "A": A_FIXED,
                 "n": 2,
                 "current_law": self.law.to_json(),
@@ -696,6 +722,9 @@ def model_from_json(document: Mapping[str, Any], path: str | os.PathLike[str] = 
     coefficients: dict[str, Any] = {}
     exponential = []
     for name, _unit in HYSTERESIS_PARAMETERS:
+        if name in OPTIONAL_PARAMETER_DEFAULTS and isinstance(law_json, Mapping) and name not in law_json:
+            coefficients[name] = (OPTIONAL_PARAMETER_DEFAULTS[name],)
+            continue
         entry = _require(law_json, name, "model.hysteresis.current_law.", path)
         where = f"model.hysteresis.current_law.{name}."
         coefficients[name] = _numbers(_require(entry, "coefficients", where, path), where + "coefficients", path)
