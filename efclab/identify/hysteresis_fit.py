@@ -21,8 +21,10 @@ F_y = alpha z_y replaces alpha: they are what the loops show (the force turns ov
 reversal), and alpha and z_y alone are correlated -0.99. F_y, c0 and c1 follow a law in current
 (``HysteresisFitSettings.laws``: polynomial or exponential of a polynomial, through their values at equally
 spaced node currents), optionally constrained not to decrease with current; k0, k1 >= 0 are constants. The
-defaults (F_y quadratic, c0 exp-quadratic, c1 exp-linear, monotone, k0 = 0) were chosen on the shipped data,
-see docs/identify.md.
+post-yield damping is shear-thinning, c0 / sqrt(1 + (b v)^2), with log b a polynomial in current
+(``thinning_degree``; default one constant b) or absent (None: Eq. 34's linear c0). The defaults (F_y
+quadratic, c0 exp-quadratic, c1 exp-linear, monotone, one b, k0 = 0) were chosen on the shipped data, see
+docs/identify.md.
 
 After the fit: per-test fit % and RMSE (re-simulated from rest, so the states are not fitted to the scored
 data), and standard errors of the parameters from the Gauss–Newton Hessian of the single-shooting residuals
@@ -859,6 +861,11 @@ def draw_starts(problem: HysteresisProblem, settings: HysteresisFitSettings, rng
                 perturbed[k] = guess[k] * math.exp(rng.normal(0.0, 1.0))
             else:
                 perturbed[k] = guess[k] + rng.normal(0.0, settings.start_spread)
+        if settings.monotone:
+            # keep the start inside the monotone law: node values of F_y, c0, c1 in increasing order of current
+            for name in CURRENT_DEPENDENT:
+                block = [k for k, n in enumerate(problem.law_map.names) if n.startswith(f"log_{name}@")]
+                perturbed[block] = np.sort(perturbed[block])
         starts.append(np.clip(perturbed, lower, upper))
     return np.array(starts)
 
