@@ -8,7 +8,8 @@ compiled RK4 sample function) from the same data-based start:
 - reference: ``scipy.optimize.least_squares`` (trust-region reflective, bounds) on the single-shooting
   residuals, Jacobian by finite differences, one start.
 
-Prints the wall time and the worst/mean in-sample fit % of each, and their ratio, measured in one run::
+Prints the wall time (and the process's CPU time, less sensitive to other load on the machine) and the
+worst/mean in-sample fit % of each, and their ratio, measured in one run::
 
     python benchmarks/bench_identify.py [--starts 4]
 """
@@ -16,6 +17,7 @@ Prints the wall time and the worst/mean in-sample fit % of each, and their ratio
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -83,16 +85,16 @@ def main() -> None:
     tests = [read_test_csv(path) for path in fit_paths]
     settings = HysteresisFitSettings(starts=arguments.starts)
 
-    began = time.perf_counter()
+    began, cpu_began = time.perf_counter(), time.process_time()
     prepared = [prepare_test(test, settings.warm_up_s) for test in tests]
     problem = HysteresisProblem(prepared, settings)
-    setup_s = time.perf_counter() - began
+    setup_s, setup_cpu_s = time.perf_counter() - began, time.process_time() - cpu_began
     rng = np.random.default_rng(2025)
     starts = draw_starts(problem, settings, rng)
 
-    began = time.perf_counter()
+    began, cpu_began = time.perf_counter(), time.process_time()
     results = [problem.solve(theta, k) for k, theta in enumerate(starts)]
-    ipopt_s = time.perf_counter() - began
+    ipopt_s, ipopt_cpu_s = time.perf_counter() - began, time.process_time() - cpu_began
     best = min((r for r in results if np.isfinite(r.objective)), key=lambda r: (not r.success, r.objective))
     ipopt_fits = [score_test(problem.law_map.law(best.theta), p, True).fit_percent for p in prepared]
 
@@ -117,7 +119,10 @@ def main() -> None:
         f"fit worst {min(scipy_fits):.2f} %  mean {np.mean(scipy_fits):.2f} %"
     )
     print(f"time ratio SciPy one start / IPOPT one start: {scipy_s / single:.1f}")
-    print(f"joint fit with {len(starts)} starts incl. setup: {setup_s + ipopt_s:.1f} s (target < 60 s)")
+    print(
+        f"joint fit with {len(starts)} starts incl. setup: {setup_s + ipopt_s:.1f} s wall (target < 60 s), "
+        f"{setup_cpu_s + ipopt_cpu_s:.1f} s CPU; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
+    )
 
 
 if __name__ == "__main__":
