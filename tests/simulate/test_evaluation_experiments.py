@@ -135,20 +135,21 @@ def test_speed_ramp_follows_the_quasi_steady_response(ramp_frame):
 
 @pytest.mark.slow
 def test_documented_findings_of_the_index_table():
-    """docs/evaluation.md's robust findings, on seed 0 of the full table: soft has the lowest jerk, SH the lowest
-    deflection, EFC the lowest jerk of the paper's semi-active strategies and a better Sperling index than soft,
-    SH-ADD or ADD the best Sperling index, in every condition."""
-    table = ev.evaluate_conditions(seed=0, damper=DAMPER)
+    """docs/evaluation.md's robust findings on the default (MR) damper, on seed 0 of the full table, in every
+    condition: EFC has the lowest jerk of the paper's strategies (soft included) and a better Sperling index than
+    soft; ADD or SH-ADD has the best Sperling index; hard or SH the lowest deflection; hard is worse than soft in
+    Sperling (the locked MR damper)."""
+    table = ev.evaluate_conditions(seed=0)
+    paper = ("soft", "hard", "sh", "add", "shadd", "efc")
     for profile, speed in ev.PAPER_CONDITIONS:
         rows = {name: table.find(profile, speed, name) for name in ev.STRATEGY_ORDER}
         jerk = {name: row.jerk_rms_m_per_s3 for name, row in rows.items()}
         deflection = {name: row.deflection_rms_mm for name, row in rows.items()}
         sperling = {name: row.sperling for name, row in rows.items()}
-        assert min(jerk, key=jerk.get) == "soft"
-        assert min(deflection, key=deflection.get) == "sh"
-        assert min(("sh", "add", "shadd", "efc"), key=jerk.get) == "efc"
-        assert sperling["efc"] < sperling["soft"]
+        assert min(paper, key=jerk.get) == "efc"
+        assert sperling["efc"] < sperling["soft"] < sperling["hard"]
         assert min(sperling, key=sperling.get) in ("shadd", "add")
+        assert min(deflection, key=deflection.get) in ("hard", "sh")
 
 
 def test_compare_files_are_what_the_report_reads(tmp_path, ramp_frame, delay_frame):
