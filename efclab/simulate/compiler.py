@@ -14,6 +14,7 @@ a whole chunk of steps, the GIL released during it (ctypes), so threads run simu
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import hashlib
 import logging
 import os
@@ -21,7 +22,6 @@ import platform
 import shutil
 import subprocess
 import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 
 import casadi
@@ -32,7 +32,7 @@ logger = logging.getLogger(__name__)
 _PLACEHOLDER_NAME = "efclab_compiled_function"
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class CompilerSettings:
     """How to compile generated code.
 
@@ -41,11 +41,21 @@ class CompilerSettings:
     enabled : compile to native code; False runs CasADi's virtual machine
     command : the C compiler
     flags : optimisation flags; ``-march=native`` is safe because the cache belongs to this machine
+    large_code_bytes, large_code_flags : code longer than this is compiled with these flags instead. gcc's time
+        at -O3 grows faster than the code: the delay study's closed loop (918 states, mostly the delay line's
+        shift register; 382 kB of C) takes 24 s of CPU at -O3 and 5 s at -O1, the evaluation loops (85 kB)
+        3 s at -O3, where -O3 runs them 5-10 % faster than -O1
     """
 
     enabled: bool = True
     command: str = "gcc"
     flags: tuple[str, ...] = ("-O3", "-march=native")
+    large_code_bytes: int = 200_000
+    large_code_flags: tuple[str, ...] = ("-O1", "-march=native")
+
+    def flags_for(self, code: str) -> tuple[str, ...]:
+        """The flags this code is compiled with."""
+        return self.large_code_flags if len(code) > self.large_code_bytes else self.flags
 
 
 def cache_directory() -> Path:
@@ -93,6 +103,7 @@ def compile_function(function: casadi.Function, settings: CompilerSettings | Non
 
 def _cached_library(code: str, settings: CompilerSettings) -> tuple[str, Path] | None:
     """Compile ``code`` (written with the placeholder name) into the cache; (exported name, library) or None."""
+    settings = dataclasses.replace(settings, flags=settings.flags_for(code))
     identity = "\n".join([settings.command, *settings.flags, platform.machine(), casadi.__version__, code])
     digest = hashlib.sha256(identity.encode("utf-8")).hexdigest()[:20]
     name = f"efclab_{digest}"
