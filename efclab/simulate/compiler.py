@@ -5,8 +5,8 @@ a new library and an unchanged one is loaded from the cache (``$EFCLAB_CACHE``, 
 the C compiler is missing or fails, the function runs on CasADi's virtual machine instead (about 7x slower,
 same numbers) and a warning says so.
 
-Two forms: :func:`compile_function` gives a CasADi function, :func:`compile_stepper` a time-stepping loop in C
-around a step function ``(x, u, q) -> (x_next, y)``: the state is chained from step to step, the inputs are one
+:func:`compile_stepper` compiles a time-stepping loop in C around a step function
+``(x, u, q) -> (x_next, y)``: the state is chained from step to step, the inputs are one
 row per step and ``q`` (constants of a run) is passed once — no per-step copies of the constants, one call for
 a whole chunk of steps, the GIL released during it (ctypes), so threads run simulations in parallel.
 """
@@ -78,27 +78,6 @@ def _renamed(function: casadi.Function, name: str) -> casadi.Function:
         return casadi.Function(name, inputs, function.call(inputs), function.name_in(), function.name_out())
     inputs = [casadi.MX.sym(f"i{index}", function.sparsity_in(index)) for index in range(function.n_in())]
     return casadi.Function(name, inputs, function.call(inputs), function.name_in(), function.name_out())
-
-
-def compile_function(function: casadi.Function, settings: CompilerSettings | None = None) -> casadi.Function:
-    """A native-code version of ``function``, compiled once and cached; the function itself if that fails.
-
-    The exported symbol is ``efclab_<hash>``, unique per code, so several libraries can be loaded side by side.
-    """
-    settings = settings if settings is not None else CompilerSettings()
-    if not settings.enabled:
-        return function
-    built = _cached_library(generated_code(function), settings)
-    if built is None:
-        return function
-    name, library = built
-    try:
-        compiled = casadi.external(name, str(library))
-    except RuntimeError as error:
-        logger.warning("loading %s failed, using CasADi's virtual machine instead: %s", library, error)
-        return function
-    logger.debug("loaded compiled function %s", library)
-    return compiled
 
 
 def _cached_library(code: str, settings: CompilerSettings) -> tuple[str, Path] | None:

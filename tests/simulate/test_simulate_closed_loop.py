@@ -20,7 +20,7 @@ from efclab.simulate import (
     CompilerSettings,
     SimulationResult,
     SimulationSettings,
-    compile_function,
+    compile_stepper,
     control_grid,
     delayed_track_inputs,
     simulate_reference,
@@ -228,20 +228,25 @@ def test_result_saves_and_loads_itself(tmp_path):
 
 def test_compiled_code_is_cached_and_the_virtual_machine_is_the_fallback(tmp_path, monkeypatch, caplog):
     monkeypatch.setenv("EFCLAB_CACHE", str(tmp_path / "cache"))
-    x = casadi.SX.sym("x", 3)
-    function = casadi.Function("small", [x], [casadi.sin(x) * x[0]])
-    compiled = compile_function(function)
+    x, u, q = casadi.SX.sym("x", 2), casadi.SX.sym("u", 1), casadi.SX.sym("q", 1)
+    step = casadi.Function("small", [x, u, q], [x + q * u, casadi.sin(x) * x[0]])
+    compiled = compile_stepper(step)
     libraries = list((tmp_path / "cache").glob("*.so"))
-    assert len(libraries) == 1
+    assert len(libraries) == 1 and compiled.name.startswith("efclab_")
     stamp = libraries[0].stat().st_mtime_ns
-    again = compile_function(function)
-    assert again.name() == compiled.name() and libraries[0].stat().st_mtime_ns == stamp
-    value = np.array([0.3, -1.2, 2.0])
-    np.testing.assert_allclose(np.array(compiled(value)).ravel(), np.sin(value) * value[0], rtol=1e-15)
+    again = compile_stepper(step)
+    assert again.name == compiled.name and libraries[0].stat().st_mtime_ns == stamp
+    start, inputs, constants = np.array([0.3, -1.2]), np.array([[1.0], [2.0], [-0.5]]), np.array([0.1])
+    states, outputs = compiled.run(start, inputs, constants)
+    expected = start + 0.1 * np.cumsum(inputs[:, 0])[:, None]  # x_k = x_0 + q * (u_0 + ... + u_k)
+    np.testing.assert_allclose(states, expected, rtol=1e-15)
+    previous = np.vstack([start, expected[:-1]])
+    np.testing.assert_allclose(outputs, np.sin(previous) * previous[:, :1], rtol=1e-15)
     with caplog.at_level(logging.WARNING, logger="efclab.simulate.compiler"):
-        fallback = compile_function(function, CompilerSettings(command="no-such-c-compiler"))
-    assert fallback is function and "virtual machine" in caplog.text
-    assert compile_function(function, CompilerSettings(enabled=False)) is function
+        fallback = compile_stepper(step, CompilerSettings(command="no-such-c-compiler"))
+    assert fallback.name == "virtual-machine" and "virtual machine" in caplog.text
+    np.testing.assert_allclose(fallback.run(start, inputs, constants)[0], states, rtol=1e-15)
+    assert compile_stepper(step, CompilerSettings(enabled=False)).name == "virtual-machine"
 
 
 def test_energy_flow_identities_along_trajectories():
