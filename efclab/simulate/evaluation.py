@@ -420,7 +420,8 @@ def describe_damper(damper: DamperModel) -> str:
     return f"{type(damper).__name__} ({damper.command_name})"
 
 
-def _damper_key(damper: DamperModel) -> Any:
+def damper_key(damper: DamperModel) -> Any:
+    """A cache key for a damper model: the model itself if hashable, else its identity."""
     try:
         hash(damper)
     except TypeError:
@@ -637,7 +638,7 @@ def compiled_condition(
     substeps = settings.substeps or stable_substeps(
         profile, speed_km_per_h, damper, settings.control_step_s, SUBSTEP_DEFLECTION_RATE_M_PER_S
     )
-    structure = (strategy_name, _damper_key(damper), substeps, settings.structure_key())
+    structure = (strategy_name, damper_key(damper), substeps, settings.structure_key())
     key = (profile, float(speed_km_per_h), *structure)
     with _CACHE_LOCK:
         cached = _CACHE.get(key)

@@ -52,6 +52,7 @@ from efclab.simulate.evaluation import (
     check_condition,
     check_strategy,
     condition_vehicle,
+    damper_key,
     load_damper,
     run_evaluation,
     seed_generators,
@@ -295,7 +296,7 @@ def speed_varying_loop(
 
     check_strategy(strategy_name)
     substeps = settings.substeps or stable_substeps(profile, minimum_speed_km_per_h, damper, settings.control_step_s)
-    key = (profile, strategy_name, _key(damper), settings.structure_key(), maximum_delay_steps, substeps)
+    key = (profile, strategy_name, damper_key(damper), settings.structure_key(), maximum_delay_steps, substeps)
     cached = _SPEED_VARYING_CACHE.get(key)
     if cached is not None:
         return cached
@@ -319,14 +320,6 @@ def speed_varying_loop(
         _SPEED_VARYING_CACHE.pop(next(iter(_SPEED_VARYING_CACHE)))
     _SPEED_VARYING_CACHE[key] = entry
     return entry
-
-
-def _key(damper: DamperModel) -> Any:
-    try:
-        hash(damper)
-    except TypeError:
-        return ("id", id(damper))
-    return damper
 
 
 def set_delay(entry: _SpeedVaryingLoop, state: np.ndarray, delay_steps: int) -> np.ndarray:
