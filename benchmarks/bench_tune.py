@@ -170,7 +170,8 @@ int main(void) {
 
 
 def bench_c_step() -> None:
-    from efclab.tune.export import ControllerConfig, ExportedController, controller_config_for, generate_c_code
+    from efclab.export.c_code import generate_c_code
+    from efclab.export.config import ControllerConfig, ExportedController, controller_config_for
 
     if shutil.which("gcc") is None:
         print("== c-step: skipped (no gcc)")

@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "efclab.metrics.commands",
     "efclab.models.commands",
     "efclab.tune.commands",
+    "efclab.export.commands",
     "efclab.reports.commands",
 )
 

@@ -1,11 +1,12 @@
-"""Controllers: strategies (passive, SH, ADD, PDD, SH-ADD, EFC), fractional operator, sensing chain, inverse model.
+"""Controllers: strategies (passive, SH, ADD, PDD, SH-ADD, EFC), fractional operator, sensing chain.
 
-Every law is written once against :class:`efclab.control.base.Operations`, so the same code runs on NumPy
+The dampers' inverses (a demand to a command) live with the dampers in :mod:`efclab.models.damper`.
+
+Every law is written once against :class:`efclab.backend.Operations`, so the same code runs on NumPy
 floats (the plain reference simulator) and on CasADi symbols (the compiled simulator).
 """
 
 from efclab.control.fractional import FractionalOperator, oustaloup
-from efclab.control.inverse import damping_for_demand, damping_for_force, damping_for_level
 from efclab.control.sensing import SensingChain, SensingSettings
 from efclab.control.strategies import STRATEGY_NAMES, make_strategy
 
@@ -14,9 +15,6 @@ __all__ = [
     "FractionalOperator",
     "SensingChain",
     "SensingSettings",
-    "damping_for_demand",
-    "damping_for_force",
-    "damping_for_level",
     "make_strategy",
     "oustaloup",
 ]

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from efclab.control.base import Operations
+from efclab.backend import Operations
 
 
 def oustaloup(alpha: float, wb: float, wh: float, order: int) -> tuple[np.ndarray, np.ndarray, float]:

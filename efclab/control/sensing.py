@@ -24,7 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from efclab.control.base import Measurement, Operations
+from efclab.backend import Operations
+from efclab.models.damper.base import Measurement
 
 SIGNAL_NAMES: tuple[str, ...] = ("carbody_acceleration", "carbody_velocity", "deflection", "deflection_rate")
 

@@ -10,7 +10,7 @@
 (v_c, a_c: carbody lateral velocity and acceleration at the damper mounting point; y_cf, v_cf: secondary
 deflection and its rate.) A LEVEL u in [0, 1] means c_min + u*(c_max - c_min) on an ideal damper (or u*1 A on
 the MR damper); a FORCE F_d is the force the damper should apply to the carbody, realised semi-actively
-(efclab.control.inverse). PDD written as a force is exactly Eq. 19: realising F_d = k_s*y_cf gives
+(efclab.models.damper.ideal_damper). PDD written as a force is exactly Eq. 19: realising F_d = k_s*y_cf gives
 c = -k_s*y_cf/v_cf inside [c_min, c_max], c_max when that ratio is above c_max (k_s*y_cf*v_cf + c_max*v_cf^2 <= 0)
 and c_min when it is below c_min, including every non-dissipative case (k_s*y_cf*v_cf + c_min*v_cf^2 > 0).
 
@@ -32,9 +32,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from efclab.control.base import Demand, Measurement, Operations, Strategy, StrategyOutput
+from efclab.backend import Operations
+from efclab.control.base import Strategy, StrategyOutput
 from efclab.control.fractional import FractionalOperator
 from efclab.errors import InputError
+from efclab.models.damper.base import Demand, Measurement
 
 PASSIVE_LEVELS: dict[str, float] = {"soft": 0.3, "hard": 0.7}
 STRATEGY_NAMES: tuple[str, ...] = ("soft", "hard", "sh", "add", "pdd", "shadd", "efc")

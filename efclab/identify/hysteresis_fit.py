@@ -34,11 +34,8 @@ data), and standard errors of the parameters from the Gauss–Newton Hessian of 
 from __future__ import annotations
 
 import functools
-import hashlib
 import logging
 import math
-import platform
-import subprocess
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -46,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from efclab.control.base import CASADI
+from efclab.backend import CASADI
 from efclab.errors import EfclabError, InputError
 from efclab.identify.measurements import DamperTest
 from efclab.identify.smoothing import moving_average, moving_average_matrix, undo_moving_average
@@ -500,7 +497,7 @@ def _dot(weights: np.ndarray, vector: Any) -> Any:
 # parameters at hand (so |z/z_y| <= 1 on the hysteresis, whatever theta), y relative to a fixed Y = 10 mm.
 # Fixed numbers, so that the compiled sample function does not depend on the data.
 INTERNAL_DISPLACEMENT_SCALE_M = 1.0e-2
-_PLACEHOLDER = "efclab_identify_sample"
+_PLACEHOLDER = "efclab_compiled_function"  # codegen.PLACEHOLDER_NAME: compile_external renames it and its jac_
 
 
 # alpha, gamma, xi, c0, c1, k0, k1, c0_thinning (f = 0: see docs/identify.md)
@@ -536,28 +533,18 @@ def sample_function(substeps: int, sample_time_s: float, compiled: bool = True):
     """The sample function, compiled to native code together with its Jacobian (cached on disk by a hash of
     the code), so that CasADi's derivatives of its chains cost one compiled Jacobian per sample. Falls back to
     CasADi's virtual machine (several times slower) when no C compiler works."""
-    import casadi
 
     function = _sample_function(substeps, sample_time_s)
     if not compiled:
         return function
-    from efclab.simulate.compiler import CompilerSettings, _compile, cache_directory
+    from efclab.codegen import CompilerSettings, compile_external
 
-    settings = CompilerSettings(flags=("-O2",))
-    generator = casadi.CodeGenerator(f"{_PLACEHOLDER}.c", {"with_header": False})
-    generator.add(function)
-    generator.add(function.jacobian())
-    code = generator.dump()
-    identity = "\n".join([settings.command, *settings.flags, platform.machine(), casadi.__version__, code])
-    name = "efclab_identify_" + hashlib.sha256(identity.encode("utf-8")).hexdigest()[:20]
-    library = cache_directory() / f"{name}.so"
-    try:
-        if not library.exists():
-            _compile(code.replace(_PLACEHOLDER, name), library, settings)
-        return casadi.external(name, str(library))
-    except (OSError, subprocess.CalledProcessError, RuntimeError) as error:
-        LOGGER.warning("compiling the Bouc-Wen sample function failed, using CasADi's virtual machine: %s", error)
+    # -O2: the sample function is small and compiled once per (substeps, sample time); -O3 buys nothing here.
+    external = compile_external([function, function.jacobian()], CompilerSettings(flags=("-O2",)), "efclab_identify")
+    if external is None:
+        LOGGER.warning("compiling the Bouc-Wen sample function failed, using CasADi's virtual machine")
         return function
+    return external
 
 
 def _rest_state(displacement_m: float) -> np.ndarray:

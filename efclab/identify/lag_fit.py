@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from efclab.control.base import CASADI
+from efclab.backend import CASADI
 from efclab.errors import EfclabError, InputError
 from efclab.identify.hysteresis_fit import fit_percent, rmse
 from efclab.identify.measurements import DamperTest

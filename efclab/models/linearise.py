@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import casadi
 import numpy as np
 
-from efclab.control.base import CASADI
+from efclab.backend import CASADI
 from efclab.models.damper.base import DamperModel
 from efclab.models.vehicle.base import LinearVehicle
 

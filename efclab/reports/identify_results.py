@@ -88,7 +88,7 @@ def save_identification_results(
     """
     import pandas
 
-    from efclab.control.base import NUMPY
+    from efclab.backend import NUMPY
     from efclab.models.damper.mr_damper import simulate_force
     from efclab.reports.results import IDENTIFY_CURVES, IDENTIFY_FIT, IDENTIFY_INVERSE_MAP, IDENTIFY_STEPS
     from efclab.reports.run import write_csv

@@ -503,9 +503,9 @@ def _objective_options(function: Callable[..., Any], context: RunContext) -> dic
 def stage_tune(context: RunContext) -> str:
     """Multi-start tuning of EFC on L_tos, both profiles (and the grid study in a full run) -> tune/."""
     full_vehicle = require("efclab.tune.full_vehicle", "full_vehicle_objective")
+    from efclab.export.config import write_controller_config
     from efclab.reports.results import TUNE_CONFIG, TUNE_EVALUATIONS, TUNE_GRID, TUNE_RESULT
     from efclab.tune.executors import open_executor
-    from efclab.tune.export import write_controller_config
     from efclab.tune.grid import GridSettings, run_grid
     from efclab.tune.objective import prepared
     from efclab.tune.optimise import OptimiserSettings, optimise, recheck_on_fresh_seeds
@@ -555,7 +555,7 @@ def stage_tune(context: RunContext) -> str:
 
 def stage_export(context: RunContext) -> str:
     """C code of the tuned controller's 1 ms step -> tune/c/ (the config tune/efc.toml is written by tune)."""
-    export = require("efclab.tune.export", "generate_c_code")
+    export = require("efclab.export.c_code", "generate_c_code")
     from efclab.reports.results import TUNE_C_CODE
 
     config = context.outputs.get("controller_config")

@@ -6,8 +6,8 @@ simulate_reference(loop, track_inputs, ...)                   plain NumPy per-st
 run_sweep(strategies, SweepSettings(...))                     the half-vehicle frequency sweep (Figs. 5-7)
 """
 
+from efclab.codegen import CompilerSettings, Stepper, cache_directory, compile_stepper
 from efclab.simulate.closed_loop import ClosedLoop, CompiledSimulator, SimulationSettings, simulate
-from efclab.simulate.compiler import CompilerSettings, Stepper, cache_directory, compile_stepper
 from efclab.simulate.inputs import control_grid, delayed_track_inputs, sampled_track_inputs, sinusoidal_input
 from efclab.simulate.reference import simulate_reference
 from efclab.simulate.result import SimulationResult

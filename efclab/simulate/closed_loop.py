@@ -39,11 +39,12 @@ from typing import Any
 import casadi
 import numpy as np
 
-from efclab.control.base import CASADI, Demand, Measurement, Strategy
+from efclab.backend import CASADI
+from efclab.codegen import CompilerSettings, Stepper, compile_stepper
+from efclab.control.base import Strategy
 from efclab.errors import InputError, SimulationDivergedError
-from efclab.models.damper.base import DamperModel
+from efclab.models.damper.base import DamperModel, Demand, Measurement
 from efclab.models.vehicle.base import LinearVehicle
-from efclab.simulate.compiler import CompilerSettings, Stepper, compile_stepper
 from efclab.simulate.result import SimulationResult
 
 logger = logging.getLogger(__name__)

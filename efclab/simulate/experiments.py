@@ -35,10 +35,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from efclab.control.base import Demand, Measurement, Operations, Strategy, StrategyOutput
+from efclab.backend import Operations
+from efclab.control.base import Strategy, StrategyOutput
 from efclab.control.sensing import SensingChain
 from efclab.errors import InputError
-from efclab.models.damper.base import DamperModel
+from efclab.models.damper.base import DamperModel, Demand, Measurement
 from efclab.models.track import SinusoidalIrregularity, SpeedProfile, TrackIrregularity, track_input_series
 from efclab.models.vehicle.base import LinearVehicle
 from efclab.models.vehicle.full_vehicle import FullVehicle

@@ -15,8 +15,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from efclab.control.base import NUMPY, Demand, Measurement
+from efclab.backend import NUMPY
 from efclab.errors import InputError, SimulationDivergedError
+from efclab.models.damper.base import Demand, Measurement
 from efclab.simulate.closed_loop import MEASUREMENT_CHANNELS, ClosedLoop, _result, _with_parameters
 from efclab.simulate.result import SimulationResult
 

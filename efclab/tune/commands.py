@@ -1,4 +1,4 @@
-"""The ``tune``, ``grid`` and ``export`` verbs: thin wrappers over :mod:`efclab.tune`.
+"""The ``tune`` and ``grid`` verbs: thin wrappers over :mod:`efclab.tune`.
 
 ``efclab tune --out DIR/efc.toml`` writes the controller config there and, beside it, ``tune.json`` (the result:
 best point, per-start results, stop reason, best-so-far curve), ``evaluations.csv`` (every evaluation) and
@@ -137,12 +137,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     grid.add_argument("--out", required=True, metavar="GRID.csv", help="grid evaluation log to write")
     grid.set_defaults(handler=run_grid_study)
 
-    export = subparsers.add_parser("export", help="generate C code for the 1 ms controller step of a config")
-    export.add_argument("config", metavar="EFC.toml", help="controller config written by 'efclab tune'")
-    export.add_argument("--c-code", required=True, metavar="DIR", help="folder for the generated C sources")
-    export.add_argument("--json", action="store_true", help="print what was written as JSON")
-    export.set_defaults(handler=run_export)
-
 
 def _check_common(arguments: argparse.Namespace) -> Path | None:
     profiles_of(arguments.profile)
@@ -156,9 +150,9 @@ def _check_common(arguments: argparse.Namespace) -> Path | None:
 
 
 def run_tune(arguments: argparse.Namespace) -> int:
+    from efclab.export.config import write_controller_config
     from efclab.fileio import manifest, write_json_atomic
     from efclab.tune.executors import open_executor
-    from efclab.tune.export import write_controller_config
     from efclab.tune.objective import prepared
     from efclab.tune.optimise import OptimiserSettings, optimise, recheck_on_fresh_seeds
     from efclab.tune.space import SearchSpace
@@ -261,15 +255,4 @@ def run_grid_study(arguments: argparse.Namespace) -> int:
             f"{best['alpha']:.3g} ({summary['evaluations']} points, {summary['failed_evaluations']} failed); "
             f"wrote {out}"
         )
-    return 0
-
-
-def run_export(arguments: argparse.Namespace) -> int:
-    from efclab.tune.export import generate_c_code
-
-    written = generate_c_code(arguments.config, arguments.c_code)
-    if arguments.json:
-        print(json.dumps({"files": [str(path) for path in written]}))
-    else:
-        print(f"wrote {', '.join(str(path) for path in written)}")
     return 0

@@ -185,8 +185,8 @@ class FullVehicleObjective:
 
     def damper_command(self) -> Any:
         """How the exported controller turns F_d into a command for this objective's damper."""
+        from efclab.export.config import IdealDamperCommand, MRInverseCommand
         from efclab.models.damper.ideal_damper import IdealDamper
-        from efclab.tune.export import IdealDamperCommand, MRInverseCommand
 
         damper = _damper(self.damper_file)
         if isinstance(damper, IdealDamper):

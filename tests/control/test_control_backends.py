@@ -8,10 +8,11 @@ import casadi
 import numpy as np
 import pytest
 
+from efclab.backend import CASADI, NUMPY
 from efclab.control import STRATEGY_NAMES, make_strategy
-from efclab.control.base import CASADI, NUMPY, Measurement
-from efclab.control.inverse import damping_for_demand
 from efclab.control.sensing import SIGNAL_NAMES, SensingChain, SensingSettings
+from efclab.models.damper.base import Measurement
+from efclab.models.damper.ideal_damper import damping_for_demand
 
 STEP_COUNT = 300
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import scipy.signal
 
+from efclab.backend import CASADI, NUMPY
 from efclab.control import oustaloup
-from efclab.control.base import CASADI, NUMPY
 from efclab.control.fractional import (
     FractionalOperator,
     continuous_frequency_response,

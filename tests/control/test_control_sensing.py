@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from efclab.control.base import NUMPY, Measurement
+from efclab.backend import NUMPY
 from efclab.control.sensing import SIGNAL_NAMES, SensingChain, SensingSettings, butterworth_lowpass_coefficients
+from efclab.models.damper.base import Measurement
 
 
 @pytest.mark.parametrize(("cutoff_Hz", "sample_time_s"), [(30.0, 1e-3), (5.0, 1e-3), (30.0, 2.5e-4), (200.0, 1e-3)])

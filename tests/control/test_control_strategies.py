@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 import scipy.signal
 
+from efclab.backend import NUMPY
 from efclab.control import STRATEGY_NAMES, make_strategy
-from efclab.control.base import NUMPY, Demand, Measurement
-from efclab.control.inverse import damping_for_demand, damping_for_force, damping_for_level
 from efclab.control.strategies import (
     AccelerationDrivenDamper,
     EnergyFlowControl,
@@ -18,6 +17,8 @@ from efclab.control.strategies import (
     SkyhookAdd,
 )
 from efclab.errors import InputError
+from efclab.models.damper.base import Demand, Measurement
+from efclab.models.damper.ideal_damper import damping_for_demand, damping_for_force, damping_for_level
 
 CARBODY_MASS_KG = 20.0e3
 SECONDARY_STIFFNESS_N_PER_M = 3.8e5
@@ -232,7 +233,7 @@ def test_allocation_rises_with_carbody_velocity_and_is_flat_at_rest():
 def test_one_symbolic_step_serves_other_tuning_settings():
     import casadi
 
-    from efclab.control.base import CASADI
+    from efclab.backend import CASADI
 
     template = EnergyFlowControl()
     assert set(template.tunable_parameters()) == {

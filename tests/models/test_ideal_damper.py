@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from efclab.control.base import CASADI, NUMPY, Demand, Measurement
+from efclab.backend import CASADI, NUMPY
 from efclab.errors import InputError
 from efclab.fileio import data_file
+from efclab.models.damper.base import Demand, Measurement
 from efclab.models.damper.ideal_damper import IdealDamper
 from efclab.models.parameters import read_parameter_file
 

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from efclab.control.base import CASADI, NUMPY, Demand, Measurement
+from efclab.backend import CASADI, NUMPY
 from efclab.errors import InputError
+from efclab.models.damper.base import Demand, Measurement
 from efclab.models.damper.mr_damper import (
     CurrentLag,
     MRDamperModel,

@@ -242,7 +242,7 @@ def test_compiled_code_is_cached_and_the_virtual_machine_is_the_fallback(tmp_pat
     np.testing.assert_allclose(states, expected, rtol=1e-15)
     previous = np.vstack([start, expected[:-1]])
     np.testing.assert_allclose(outputs, np.sin(previous) * previous[:, :1], rtol=1e-15)
-    with caplog.at_level(logging.WARNING, logger="efclab.simulate.compiler"):
+    with caplog.at_level(logging.WARNING, logger="efclab.codegen"):
         fallback = compile_stepper(step, CompilerSettings(command="no-such-c-compiler"))
     assert fallback.name == "virtual-machine" and "virtual machine" in caplog.text
     np.testing.assert_allclose(fallback.run(start, inputs, constants)[0], states, rtol=1e-15)

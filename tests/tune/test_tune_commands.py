@@ -5,7 +5,7 @@ import json
 import pytest
 
 from efclab.cli import main
-from efclab.tune.export import ControllerConfig
+from efclab.export.config import ControllerConfig
 from efclab.tune.optimise import TuningResult
 
 

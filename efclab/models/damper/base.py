@@ -1,4 +1,4 @@
-"""The interface of a controllable damper model, written once for NumPy and CasADi (see control.base).
+"""The interface of a controllable damper model, written once for NumPy and CasADi (see efclab.backend).
 
 A damper sits between carbody and bogie frame. It receives the deflection y_cf across it and its rate, and
 a command (a damping coefficient in N*s/m for the ideal damper, a current in A for the MR damper), and
@@ -8,12 +8,39 @@ returns its force F = c*dy_cf/dt for a linear damper (the carbody receives -F). 
 
 from __future__ import annotations
 
+import enum
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 
-from efclab.control.base import Demand, Measurement, Operations
+from efclab.backend import Operations
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What a controller measures at one bogie, after the sensing chain (SI units).
+
+    Attributes
+    ----------
+    carbody_acceleration : lateral carbody acceleration at the damper mounting point, m/s^2
+    carbody_velocity : lateral carbody velocity at the damper mounting point, m/s
+    deflection : secondary lateral deflection y_cf = y_c - y_f, m
+    deflection_rate : its rate dy_cf/dt, m/s
+    """
+
+    carbody_acceleration: Any
+    carbody_velocity: Any
+    deflection: Any
+    deflection_rate: Any
+
+
+class Demand(enum.Enum):
+    """How a strategy states what it wants from the damper."""
+
+    LEVEL = "level"  # a damping level u in [0, 1]: c_min + u*(c_max - c_min), or a current of u*1 A
+    FORCE = "force"  # a desired force F_d on the carbody, N, realised semi-actively
 
 
 class DamperModel(ABC):

@@ -13,6 +13,12 @@ State: (F in N, c in N*s/m). The dashpot dissipates F^2/c >= 0 at every instant,
 whatever the command does: the power it takes from the system, F*dy_cf, equals F^2/c plus the rate of change
 of the spring energy F^2/(2 k_m). (F*dy_cf itself may be briefly negative while the small spring gives back
 what it stored.)
+
+Realising a strategy's demand (the damper's inverse): a desired force F_d (the force the damper should apply to
+the carbody) can be realised only when it dissipates, F_d * dy_cf/dt < 0; then c = -F_d / (dy_cf/dt), clipped to
+[c_min, c_max]; otherwise the damper goes to its minimum. A damping level u in [0, 1] means c_min + u*(c_max - c_min).
+Written against :class:`Operations` with safe denominators, so that neither NumPy (warnings are errors here) nor
+CasADi (NaN derivatives) ever divides by zero, including in the branch an ``if_else`` does not select.
 """
 
 from __future__ import annotations
@@ -23,11 +29,60 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from efclab.control.base import NUMPY, Demand, Measurement, Operations
-from efclab.control.inverse import damping_for_demand, damping_for_level
+from efclab.backend import NUMPY, Operations
 from efclab.fileio import data_file
-from efclab.models.damper.base import DamperModel
+from efclab.models.damper.base import DamperModel, Demand, Measurement
 from efclab.models.parameters import build_settings, read_parameter_file, require_positive
+
+# Below this |dy_cf/dt|, m/s, the division -F_d*v / max(v^2, eps^2) no longer equals -F_d/v; by then the ratio
+# exceeds any realistic c_max (|F_d| would have to be below c_max * 1e-9 N), so the result is clipped anyway.
+SMALLEST_RATE_M_PER_S = 1e-9
+
+
+def damping_for_force(
+    operations: Operations,
+    force_N: Any,
+    deflection_rate_m_per_s: Any,
+    minimum_damping_Ns_per_m: Any,
+    maximum_damping_Ns_per_m: Any,
+) -> Any:
+    """Damping coefficient, N*s/m, that realises the desired force on the carbody as well as a damper can.
+
+    c = clip(-F_d / v, c_min, c_max) if F_d * v < 0, else c_min (v = dy_cf/dt, m/s).
+    """
+    rate = deflection_rate_m_per_s
+    dissipative = force_N * rate < 0
+    # -F*v / max(v^2, eps^2) equals -F/v whenever |v| >= eps, and never divides by zero.
+    ratio = -force_N * rate / operations.fmax(rate * rate, SMALLEST_RATE_M_PER_S**2)
+    clipped = operations.clip(ratio, minimum_damping_Ns_per_m, maximum_damping_Ns_per_m)
+    return operations.if_else(dissipative, clipped, minimum_damping_Ns_per_m)
+
+
+def damping_for_level(
+    operations: Operations, level: Any, minimum_damping_Ns_per_m: Any, maximum_damping_Ns_per_m: Any
+) -> Any:
+    """Damping coefficient, N*s/m, of a damping level u (clipped to [0, 1]): c_min + u * (c_max - c_min)."""
+    return minimum_damping_Ns_per_m + operations.clip(level, 0.0, 1.0) * (
+        maximum_damping_Ns_per_m - minimum_damping_Ns_per_m
+    )
+
+
+def damping_for_demand(
+    operations: Operations,
+    demand: Demand,
+    value: Any,
+    measurement: Measurement,
+    minimum_damping_Ns_per_m: Any,
+    maximum_damping_Ns_per_m: Any,
+) -> Any:
+    """Damping coefficient, N*s/m, for a strategy's demand (a level, or a force realised at the measured rate)."""
+    if demand is Demand.LEVEL:
+        return damping_for_level(operations, value, minimum_damping_Ns_per_m, maximum_damping_Ns_per_m)
+    if demand is Demand.FORCE:
+        return damping_for_force(
+            operations, value, measurement.deflection_rate, minimum_damping_Ns_per_m, maximum_damping_Ns_per_m
+        )
+    raise ValueError(f"damping_for_demand: unknown demand {demand!r}")
 
 
 @dataclass(frozen=True)
@@ -90,7 +145,7 @@ class IdealDamper(DamperModel):
         return state[0]
 
     def command_for(self, operations: Operations, demand: Demand, value: Any, measurement: Measurement) -> Any:
-        """Commanded damping for a strategy's demand (:func:`efclab.control.inverse.damping_for_demand`).
+        """Commanded damping for a strategy's demand (:func:`damping_for_demand`).
 
         A level u gives c_min + u*(c_max - c_min). A desired force F_d on the carbody is realised semi-actively:
         c = -F_d/(dy_cf/dt) when F_d*dy_cf/dt < 0 (the damper can push that way), clipped to [c_min, c_max];

@@ -46,10 +46,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from efclab.control.base import CASADI, NUMPY, Demand, Measurement, Operations
+from efclab.backend import CASADI, NUMPY, Operations
 from efclab.errors import EfclabError, InputError
 from efclab.fileio import data_file
-from efclab.models.damper.base import DamperModel
+from efclab.models.damper.base import DamperModel, Demand, Measurement
 
 DAMPER_FILE_FORMAT = "efclab-mr-damper"
 DAMPER_FILE_VERSION = 1

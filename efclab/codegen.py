@@ -1,4 +1,7 @@
-"""Compile CasADi functions to native code once and cache them on disk by a hash of the generated C code.
+"""CasADi -> C -> shared library: compile generated code once and cache it on disk by a hash of the code.
+
+Part of the ground floor (imports nothing of efclab): the simulator's compiled loops, the identification's
+sample function and the exported controller are all built here.
 
 The generated code is hashed together with the compiler command, so a changed model, controller or flag gives
 a new library and an unchanged one is loaded from the cache (``$EFCLAB_CACHE``, else ``~/.cache/efclab``). When
@@ -29,7 +32,7 @@ import numpy as np
 
 logger = logging.getLogger(__name__)
 
-_PLACEHOLDER_NAME = "efclab_compiled_function"
+PLACEHOLDER_NAME = "efclab_compiled_function"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,8 +69,8 @@ def cache_directory() -> Path:
 
 def generated_code(function: casadi.Function) -> str:
     """C source of ``function`` (renamed to a fixed placeholder, so the code depends only on the maths)."""
-    generator = casadi.CodeGenerator(f"{_PLACEHOLDER_NAME}.c", {"with_header": False})
-    generator.add(_renamed(function, _PLACEHOLDER_NAME))
+    generator = casadi.CodeGenerator(f"{PLACEHOLDER_NAME}.c", {"with_header": False})
+    generator.add(_renamed(function, PLACEHOLDER_NAME))
     return generator.dump()
 
 
@@ -80,16 +83,21 @@ def _renamed(function: casadi.Function, name: str) -> casadi.Function:
     return casadi.Function(name, inputs, function.call(inputs), function.name_in(), function.name_out())
 
 
-def _cached_library(code: str, settings: CompilerSettings) -> tuple[str, Path] | None:
-    """Compile ``code`` (written with the placeholder name) into the cache; (exported name, library) or None."""
+def cached_library(
+    code: str, settings: CompilerSettings, placeholder: str = PLACEHOLDER_NAME, prefix: str = "efclab"
+) -> tuple[str, Path] | None:
+    """Compile ``code`` (written with ``placeholder`` as its name) into the cache; (exported name, library) or None.
+
+    The name is ``prefix`` and a hash of the compiler, its flags, the machine, CasADi's version and the code.
+    """
     settings = dataclasses.replace(settings, flags=settings.flags_for(code))
     identity = "\n".join([settings.command, *settings.flags, platform.machine(), casadi.__version__, code])
     digest = hashlib.sha256(identity.encode("utf-8")).hexdigest()[:20]
-    name = f"efclab_{digest}"
+    name = f"{prefix}_{digest}"
     library = cache_directory() / f"{name}.so"
     if not library.exists():
         try:
-            _compile(code.replace(_PLACEHOLDER_NAME, name), library, settings)
+            compile_library(code.replace(placeholder, name), library, settings)
         except (OSError, subprocess.CalledProcessError) as error:
             detail = getattr(error, "stderr", "") or str(error)
             logger.warning("C compilation failed, using CasADi's virtual machine instead: %s", str(detail)[:300])
@@ -210,10 +218,10 @@ def compile_stepper(function: casadi.Function, settings: CompilerSettings | None
         "INPUT_SIZE": function.numel_in(1),
         "OUTPUT_SIZE": function.numel_out(1),
     }
-    loop = _STEPPER_LOOP.replace("PLACEHOLDER", _PLACEHOLDER_NAME)
+    loop = _STEPPER_LOOP.replace("PLACEHOLDER", PLACEHOLDER_NAME)
     for key, value in sizes.items():
         loop = loop.replace(key, str(int(value)))
-    built = _cached_library(generated_code(function) + loop, settings)
+    built = cached_library(generated_code(function) + loop, settings)
     if built is None:
         return Stepper(function, "virtual-machine", None)
     name, library = built
@@ -228,7 +236,30 @@ def compile_stepper(function: casadi.Function, settings: CompilerSettings | None
     return Stepper(function, name, run)
 
 
-def _compile(code: str, library: Path, settings: CompilerSettings) -> None:
+def compile_external(
+    functions: list[casadi.Function], settings: CompilerSettings, prefix: str = "efclab"
+) -> casadi.Function | None:
+    """The first of ``functions`` (all generated into one C file, e.g. a function and its Jacobian) compiled,
+    cached and loaded with ``casadi.external``; None when compiling or loading fails (a warning says why).
+
+    The first function must be named ``efclab_compiled_function``; the others keep the names CasADi gave them.
+    """
+    generator = casadi.CodeGenerator(f"{PLACEHOLDER_NAME}.c", {"with_header": False})
+    for function in functions:
+        generator.add(function)
+    built = cached_library(generator.dump(), settings, prefix=prefix)
+    if built is None:
+        return None
+    name, library = built
+    try:
+        return casadi.external(name, str(library))
+    except RuntimeError as error:
+        logger.warning("loading %s failed, using CasADi's virtual machine instead: %s", library, error)
+        return None
+
+
+def compile_library(code: str, library: Path, settings: CompilerSettings) -> None:
+    """Compile C ``code`` into the shared library ``library`` (staged beside it, then renamed: atomic)."""
     if shutil.which(settings.command) is None:
         raise OSError(f"C compiler '{settings.command}' not found")
     library.parent.mkdir(parents=True, exist_ok=True)

@@ -7,10 +7,12 @@ import subprocess
 import numpy as np
 import pytest
 
-from efclab.control.base import NUMPY, Measurement
+from efclab.backend import NUMPY
 from efclab.control.sensing import SensingChain
 from efclab.errors import InputError
-from efclab.tune.export import ControllerConfig, ExportedController, controller_config_for, generate_c_code
+from efclab.export.c_code import generate_c_code
+from efclab.export.config import ControllerConfig, ExportedController, controller_config_for
+from efclab.models.damper.base import Measurement
 
 
 def recorded_sequence(path, steps=2500, seed=0):
@@ -142,7 +144,7 @@ def hand_built_mr_damper():
 
 @pytest.fixture(scope="module")
 def mr_command():
-    from efclab.tune.export import MRInverseCommand
+    from efclab.export.config import MRInverseCommand
 
     return MRInverseCommand.of(hand_built_mr_damper())  # once: the damper's to_json is slow
 

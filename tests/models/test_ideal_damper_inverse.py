@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from efclab.control.base import CASADI, NUMPY, Demand, Measurement
-from efclab.control.inverse import damping_for_demand, damping_for_force, damping_for_level
+from efclab.backend import CASADI, NUMPY
+from efclab.models.damper.base import Demand, Measurement
+from efclab.models.damper.ideal_damper import damping_for_demand, damping_for_force, damping_for_level
 
 MINIMUM_DAMPING_NS_PER_M = 1.0e4
 MAXIMUM_DAMPING_NS_PER_M = 1.2e5
