@@ -96,8 +96,8 @@ def bench_methods(trials: int, budget: int) -> None:
 
 
 def bench_executors(cost_s: float, evaluations: int, real: bool, profile: str) -> None:
+    from efclab.parallel import SerialExecutor, process_pool
     from efclab.tune.evaluation import Evaluator
-    from efclab.tune.executors import SerialExecutor, process_pool
     from efclab.tune.space import SearchSpace
     from efclab.tune.synthetic import SyntheticObjective
 
@@ -220,7 +220,7 @@ def bench_real(
     save: str | None,
     fix_beta: float | None = None,
 ) -> None:
-    from efclab.tune.executors import open_executor
+    from efclab.parallel import open_executor
     from efclab.tune.full_vehicle import full_vehicle_objective
     from efclab.tune.grid import GridResult, GridSettings, run_grid
     from efclab.tune.optimise import OptimiserSettings, optimise
@@ -280,7 +280,7 @@ def bench_real(
 
 def bench_studies(save: str, workers: int) -> None:
     """Robustness and cross-profile studies from the saved real runs (``--section real --save DIR`` first)."""
-    from efclab.tune.executors import open_executor
+    from efclab.parallel import open_executor
     from efclab.tune.full_vehicle import full_vehicle_objective
     from efclab.tune.grid import GridResult, cross_profile_study, robustness_study
     from efclab.tune.optimise import TuningResult

@@ -14,28 +14,28 @@ from pathlib import Path
 from typing import Any
 
 from efclab.errors import InputError
-
-# The results-folder layout: sub-folders and file names, relative to the results folder.
-MANIFEST = "manifest.json"
-IDENTIFY_DAMPER = "identify/damper.json"
-IDENTIFY_FIT = "identify/fit.csv"
-IDENTIFY_CURVES = "identify/curves.csv"
-IDENTIFY_STEPS = "identify/steps.csv"
-IDENTIFY_INVERSE_MAP = "identify/inverse_map.csv"
-SWEEP_TABLE = "sweep/sweep.csv"
-SWEEP_BETA_STUDY = "sweep/beta_study.csv"
-COMPARE_INDICES = "compare/indices.csv"
-COMPARE_MOVING_SPERLING = "compare/moving_sperling.csv"
-COMPARE_SPECTRA = "compare/spectra.csv"
-COMPARE_TIME_HISTORIES = "compare/time_histories.csv"
-COMPARE_SPEED_RAMP = "compare/speed_ramp.csv"
-COMPARE_DELAY = "compare/delay.csv"
-TUNE_RESULT = "tune/tune.json"
-TUNE_EVALUATIONS = "tune/evaluations.csv"
-TUNE_GRID = "tune/grid.csv"
-TUNE_CONFIG = "tune/efc.toml"
-TUNE_C_CODE = "tune/c"
-REPORT = "report.pdf"
+from efclab.layout import (  # noqa: F401 - the layout's names, re-exported for the section loaders
+    COMPARE_DELAY,
+    COMPARE_INDICES,
+    COMPARE_MOVING_SPERLING,
+    COMPARE_SPECTRA,
+    COMPARE_SPEED_RAMP,
+    COMPARE_TIME_HISTORIES,
+    IDENTIFY_CURVES,
+    IDENTIFY_DAMPER,
+    IDENTIFY_FIT,
+    IDENTIFY_INVERSE_MAP,
+    IDENTIFY_STEPS,
+    MANIFEST,
+    REPORT,
+    SWEEP_BETA_STUDY,
+    SWEEP_TABLE,
+    TUNE_C_CODE,
+    TUNE_CONFIG,
+    TUNE_EVALUATIONS,
+    TUNE_GRID,
+    TUNE_RESULT,
+)
 
 
 class MissingResultsError(InputError):

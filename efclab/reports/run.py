@@ -137,12 +137,9 @@ class RunContext:
     @property
     def workers(self) -> int:
         """Worker processes for the parallel stages: every CPU this process may use."""
-        import os
+        from efclab.parallel import available_cpus
 
-        try:
-            return max(1, len(os.sched_getaffinity(0)))
-        except AttributeError:  # not on Linux
-            return max(1, os.cpu_count() or 1)
+        return available_cpus()
 
     @property
     def budgets(self) -> Budgets:
@@ -207,7 +204,7 @@ def stage_identify(context: RunContext) -> str:
         return _shipped_damper(context, pipeline)
     import dataclasses
 
-    from efclab.reports.results import IDENTIFY_DAMPER
+    from efclab.layout import IDENTIFY_DAMPER
 
     settings = pipeline.IdentificationSettings(seed=context.settings.seed)
     settings = dataclasses.replace(
@@ -232,8 +229,8 @@ def _shipped_damper(context: RunContext, pipeline: Any) -> str:
     mr_damper = require("efclab.models.damper.mr_damper", "load_damper_file", "default_damper_file")
     from efclab.fileio import write_text_atomic
     from efclab.identify.measurements import read_test_csv
+    from efclab.layout import IDENTIFY_DAMPER
     from efclab.reports.identify_results import save_identification_results
-    from efclab.reports.results import IDENTIFY_DAMPER
 
     try:
         source = mr_damper.default_damper_file()
@@ -264,7 +261,7 @@ def stage_sweep(context: RunContext) -> str:
     """The half-vehicle frequency sweep of all seven strategies -> sweep/sweep.csv (+ beta study)."""
     sweep = require("efclab.simulate.sweep", "run_sweep", "SweepSettings", "beta_study")
     from efclab.fileio import data_file
-    from efclab.reports.results import SWEEP_BETA_STUDY, SWEEP_TABLE
+    from efclab.layout import SWEEP_BETA_STUDY, SWEEP_TABLE
 
     budgets = context.budgets
     settings = sweep.SweepSettings(frequencies_Hz=budgets.sweep_frequencies_Hz, workers=context.workers)
@@ -374,13 +371,10 @@ def stage_compare(context: RunContext) -> str:
     evaluation = require(
         "efclab.simulate.evaluation", "run_evaluation", "IndexTable", "PAPER_CONDITIONS", "STRATEGY_ORDER"
     )
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
     import pandas
 
     from efclab.fileio import data_file
-    from efclab.reports.results import (
+    from efclab.layout import (
         COMPARE_DELAY,
         COMPARE_INDICES,
         COMPARE_MOVING_SPERLING,
@@ -388,6 +382,7 @@ def stage_compare(context: RunContext) -> str:
         COMPARE_SPEED_RAMP,
         COMPARE_TIME_HISTORIES,
     )
+    from efclab.parallel import process_pool
 
     damper = context.outputs.get("damper_file")
     tasks = [
@@ -440,7 +435,7 @@ def stage_compare(context: RunContext) -> str:
     else:
         # Each run compiles its closed loop once (disk-cached); the long ramps and delay sweeps go first so the two
         # processes finish together.
-        with ProcessPoolExecutor(context.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        with process_pool(context.workers) as pool:
             experiment_futures = [pool.submit(_experiment_task, experiment) for experiment in experiments]
             table_futures = [pool.submit(_compare_task, task) for task in tasks]
             for future in table_futures:
@@ -504,8 +499,8 @@ def stage_tune(context: RunContext) -> str:
     """Multi-start tuning of EFC on L_tos, both profiles (and the grid study in a full run) -> tune/."""
     full_vehicle = require("efclab.tune.full_vehicle", "full_vehicle_objective")
     from efclab.export.config import write_controller_config
-    from efclab.reports.results import TUNE_CONFIG, TUNE_EVALUATIONS, TUNE_GRID, TUNE_RESULT
-    from efclab.tune.executors import open_executor
+    from efclab.layout import TUNE_CONFIG, TUNE_EVALUATIONS, TUNE_GRID, TUNE_RESULT
+    from efclab.parallel import open_executor
     from efclab.tune.grid import GridSettings, run_grid
     from efclab.tune.objective import prepared
     from efclab.tune.optimise import OptimiserSettings, optimise, recheck_on_fresh_seeds
@@ -556,7 +551,7 @@ def stage_tune(context: RunContext) -> str:
 def stage_export(context: RunContext) -> str:
     """C code of the tuned controller's 1 ms step -> tune/c/ (the config tune/efc.toml is written by tune)."""
     export = require("efclab.export.c_code", "generate_c_code")
-    from efclab.reports.results import TUNE_C_CODE
+    from efclab.layout import TUNE_C_CODE
 
     config = context.outputs.get("controller_config")
     if config is None:
@@ -567,8 +562,9 @@ def stage_export(context: RunContext) -> str:
 
 def stage_report(context: RunContext) -> str:
     """The PDF of everything saved so far -> report.pdf."""
+    from efclab.layout import REPORT
     from efclab.reports.document import build_report
-    from efclab.reports.results import REPORT, MissingResultsError
+    from efclab.reports.results import MissingResultsError
 
     try:
         summary = build_report(context.directory, context.directory / REPORT, ["all"])
@@ -600,7 +596,7 @@ def run_main_job(directory: str | Path, settings: RunSettings | None = None) -> 
     from tqdm.contrib.logging import logging_redirect_tqdm
 
     from efclab.fileio import manifest, write_json_atomic
-    from efclab.reports.results import MANIFEST
+    from efclab.layout import MANIFEST
 
     settings = settings or RunSettings()
     directory = Path(directory)

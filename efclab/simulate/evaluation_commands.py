@@ -27,6 +27,7 @@ import sys
 from pathlib import Path
 
 from efclab.errors import InputError
+from efclab.layout import COMPARE_FOLDER
 from efclab.progress import progress_bar
 
 
@@ -247,7 +248,7 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
     result = run_compare(settings, damper, progress=status)
     if not quiet:
         print(file=sys.stderr)
-    folder = out / "compare"
+    folder = out / COMPARE_FOLDER
     written = write_compare(result, folder, figures=not arguments.no_figures)
     summary = {"settings": settings.as_dict(), "damper": describe_damper(damper), "quick": arguments.quick}
     write_json_atomic(

@@ -23,11 +23,9 @@ from __future__ import annotations
 
 import logging
 import math
-import multiprocessing
-import os
 import time
 from collections.abc import Mapping, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -37,6 +35,7 @@ from efclab.errors import InputError
 from efclab.models.damper.ideal_damper import IdealDamper
 from efclab.models.linearise import LinearisedSystem, damper_equilibrium, linearise
 from efclab.models.vehicle.half_vehicle import HalfVehicleParameters, half_vehicle, load_half_vehicle_parameters
+from efclab.parallel import process_pool
 from efclab.simulate.closed_loop import ClosedLoop, CompiledSimulator, SimulationSettings, tunable_parameters
 from efclab.simulate.inputs import control_grid, delayed_track_inputs, sinusoidal_input
 
@@ -311,12 +310,6 @@ def _run_task(task: _Task) -> list[SweepPoint]:
     return points
 
 
-def _worker_initialiser() -> None:
-    # The pool's processes share 2 cores: keep maths libraries single-threaded inside each.
-    for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[variable] = "1"
-
-
 def point_track(
     vehicle, frequency_Hz: float, settings: SweepSettings, duration_s: float | None = None, straight: bool = True
 ) -> np.ndarray:
@@ -479,11 +472,7 @@ def run_sweep(
                 progress(done, len(tasks))
     else:
         owned = executor is None
-        pool = executor or ProcessPoolExecutor(
-            max_workers=settings.workers,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=_worker_initialiser,
-        )
+        pool = executor or process_pool(settings.workers)
         try:
             futures = [pool.submit(_run_task, task) for task in tasks]
             for done, future in enumerate(futures, start=1):

@@ -152,7 +152,7 @@ def _check_common(arguments: argparse.Namespace) -> Path | None:
 def run_tune(arguments: argparse.Namespace) -> int:
     from efclab.export.config import write_controller_config
     from efclab.fileio import manifest, write_json_atomic
-    from efclab.tune.executors import open_executor
+    from efclab.parallel import open_executor
     from efclab.tune.objective import prepared
     from efclab.tune.optimise import OptimiserSettings, optimise, recheck_on_fresh_seeds
     from efclab.tune.space import SearchSpace
@@ -215,7 +215,7 @@ def run_tune(arguments: argparse.Namespace) -> int:
 
 def run_grid_study(arguments: argparse.Namespace) -> int:
     from efclab.fileio import manifest, write_json_atomic
-    from efclab.tune.executors import open_executor
+    from efclab.parallel import open_executor
     from efclab.tune.grid import GridSettings, run_grid
     from efclab.tune.objective import prepared
 

@@ -27,8 +27,8 @@ import numpy as np
 
 from efclab.errors import InputError
 from efclab.fileio import package_versions, read_json_file, write_json_atomic
+from efclab.parallel import SerialExecutor
 from efclab.tune.evaluation import EvaluationLog, EvaluationRecord, Evaluator
-from efclab.tune.executors import SerialExecutor
 from efclab.tune.objective import INDEX_NAMES, Objective
 from efclab.tune.space import ParameterPoint
 

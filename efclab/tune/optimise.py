@@ -44,8 +44,8 @@ from typing import Any
 import numpy as np
 
 from efclab.fileio import package_versions, read_json_file, write_json_atomic
+from efclab.parallel import SerialExecutor
 from efclab.tune.evaluation import EvaluationLog, EvaluationRecord, Evaluator
-from efclab.tune.executors import SerialExecutor
 from efclab.tune.objective import Objective
 from efclab.tune.space import ParameterPoint, SearchSpace
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from efclab.errors import InputError, SimulationDivergedError
+from efclab.parallel import SerialExecutor
 from efclab.tune.evaluation import EvaluationLog, Evaluator
-from efclab.tune.executors import SerialExecutor
 from efclab.tune.objective import ObjectiveResult, ProfileResult, TosIndices
 from efclab.tune.space import ParameterPoint
 from efclab.tune.synthetic import SyntheticObjective

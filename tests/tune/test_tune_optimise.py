@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from efclab.tune.executors import SerialExecutor, process_pool
+from efclab.parallel import SerialExecutor, process_pool
 from efclab.tune.grid import GridSettings, run_grid
 from efclab.tune.optimise import (
     METHODS,

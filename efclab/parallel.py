@@ -1,4 +1,7 @@
-"""Where evaluations run: any ``concurrent.futures.Executor``.
+"""Where parallel work runs: any ``concurrent.futures.Executor``; the one pool factory of efclab.
+
+Part of the ground floor (imports nothing of efclab but its errors): the tuner, the grid, the sweep, the
+identification's starts and the run pipeline all take their pools from here.
 
 - ``workers == 1``: :class:`SerialExecutor`, in this process (no start-up cost, easiest to debug);
 - ``workers > 1``: a local process pool (spawned processes, BLAS/OpenMP capped to one thread in each, since the
@@ -20,9 +23,26 @@ from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from typing import Any
 
 from efclab.errors import InputError
-from efclab.tune._worker import cap_threads
 
 logger = logging.getLogger(__name__)
+
+THREAD_VARIABLES = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "BLIS_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+)
+
+
+def cap_threads() -> None:
+    """Limit BLAS/OpenMP to one thread: the parallelism is across tasks, one per worker process.
+
+    Runs as the pool's initializer, before the worker imports NumPy (spawned workers start empty).
+    """
+    for name in THREAD_VARIABLES:
+        os.environ[name] = "1"
 
 
 class SerialExecutor(Executor):

@@ -5,7 +5,7 @@ import os
 import pytest
 
 from efclab.errors import InputError
-from efclab.tune.executors import SerialExecutor, open_executor, process_pool
+from efclab.parallel import SerialExecutor, open_executor, process_pool
 from efclab.tune.optimise import OptimiserSettings, optimise
 from efclab.tune.synthetic import SyntheticObjective
 
