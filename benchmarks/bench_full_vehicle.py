@@ -31,7 +31,7 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from efclab.simulate import evaluation  # noqa: E402
+from efclab.simulate import conditions, damper_choice, evaluation_settings, loop_cache  # noqa: E402
 from efclab.simulate.reference import simulate_reference  # noqa: E402
 
 SIMULATED_S = 20.0
@@ -48,14 +48,14 @@ def main() -> None:
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # pin to one core
 
-    damper = evaluation.load_damper(arguments.damper)
+    damper = damper_choice.load_damper(arguments.damper)
     settings = dataclasses.replace(
-        evaluation.EvaluationSettings(), duration_s=SIMULATED_S, lead_in_s=0.0, fade_in_s=0.0
+        evaluation_settings.EvaluationSettings(), duration_s=SIMULATED_S, lead_in_s=0.0, fade_in_s=0.0
     )
     started = time.perf_counter()
-    compiled = evaluation.compiled_condition("lm", 80.0, "efc", damper, settings)
+    compiled = loop_cache.compiled_condition("lm", 80.0, "efc", damper, settings)
     build_s = time.perf_counter() - started
-    track = evaluation.condition_track_inputs(compiled.vehicle, 0, settings).values
+    track = conditions.condition_track_inputs(compiled.vehicle, 0, settings).values
     steps = track.shape[0] - 1
 
     times, cpu_times = [], []
@@ -71,23 +71,23 @@ def main() -> None:
     reference = simulate_reference(compiled.loop, track[: reference_steps + 1])
     reference_s = time.perf_counter() - started
     reference_per_run_s = reference_s * steps / reference_steps
-    name = evaluation.FRONT_FLOOR_ACCELERATION
+    name = evaluation_settings.FRONT_FLOOR_ACCELERATION
     scale = np.max(np.abs(reference[name]))
     difference = np.max(np.abs(result[name][:reference_steps] - reference[name])) / scale
 
     real_time = SIMULATED_S / best
     real_time_cpu = SIMULATED_S / best_cpu
     ratio = reference_per_run_s / best
-    print(f"damper: {evaluation.describe_damper(damper)}")
+    print(f"damper: {damper_choice.describe_damper(damper)}")
     print(
         f"closed loop: full vehicle (21 DOF), EFC on both bogies, {steps} steps of "
         f"{settings.control_step_s * 1e3:g} ms, RK4 x {compiled.loop.settings.substeps}, "
         f"{compiled.loop.state_size} states"
     )
-    peak = evaluation.peak_deflection_rate_m_per_s(result)
+    peak = conditions.peak_deflection_rate_m_per_s(result)
     print(
-        f"substeps: chosen for {evaluation.SUBSTEP_DEFLECTION_RATE_M_PER_S:g} m/s deflection rate; this run peaks at "
-        f"{peak:.3f} m/s, which needs {evaluation.stable_substeps('lm', 80.0, damper, 1e-3, 1.25 * peak)} "
+        f"substeps: chosen for {conditions.SUBSTEP_DEFLECTION_RATE_M_PER_S:g} m/s deflection rate; this run peaks at "
+        f"{peak:.3f} m/s, which needs {conditions.stable_substeps('lm', 80.0, damper, 1e-3, 1.25 * peak)} "
         "(an evaluation reruns a run whose peak needs more)"
     )
     print(f"build + compile (or load from the disk cache): {build_s:.2f} s")

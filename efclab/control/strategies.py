@@ -396,3 +396,13 @@ def make_strategy(name: str, **settings: Any) -> Strategy:
         return strategy_class(**settings)
     except (TypeError, ValueError) as error:
         raise InputError(f"strategy {name!r}: {error}") from None
+
+
+class NoControl(Strategy):
+    """The placeholder controller of a :class:`CreepDamping` element (it takes no command)."""
+
+    name: ClassVar[str] = "none"
+    demand: ClassVar[Demand] = Demand.LEVEL
+
+    def step(self, operations: Operations, state: Any, measurement: Measurement) -> StrategyOutput:
+        return StrategyOutput(state=state, value=0.0 * measurement.deflection)

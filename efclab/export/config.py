@@ -1,9 +1,10 @@
-"""The tuned controller for a real-time target: a TOML config and the same controller in Python.
+"""The controller for a real-time target: a TOML config and the same controller in Python.
 
 The controller of one damper, stepped every ``sample_time_s`` (1 ms), is the chain
 
     raw sensor values --scaling--> SI signals --sensing chain (Butterworth, delay)--> measurement
-        --EFC (Eqs. 25-32)--> desired force F_d, allocation lambda --damper command stage--> command, clipped
+        --strategy (soft, hard, SH, ADD, PDD, SH-ADD or EFC: efclab.control.strategies)--> demand (a level, or
+        a desired force F_d and, for EFC, the allocation lambda) --damper command stage--> command, clipped
 
 written once against :class:`~efclab.backend.Operations`: :class:`ExportedController` runs it on NumPy (the
 Python controller) and builds it as a ``casadi.Function`` on CasADi symbols, which
@@ -11,12 +12,19 @@ Python controller) and builds it as a ``casadi.Function`` on CasADi symbols, whi
 filter) goes in and out of the step: the target owns it, and starts from all zeros (the chain and the filter
 then start in the steady state of the first input).
 
+The strategy's tunable settings (``tunable_parameters()``: c_sky, alpha, beta, k_sc for EFC; k_s for PDD; a for
+SH-ADD; the level of a passive setting) and the command limits are the *parameters* of the step
+(:meth:`ExportedController.parametric_functions`), as in the compiled closed loop, so an FMU's user can change
+them before initialisation.
+
 Config file (``efclab tune --out efc.toml``), units in the keys::
 
     [meta]             format, version, created_utc
-    [strategy]         name = "efc", c_sky_Ns_per_m, alpha, beta_s_per_m, isolation_stiffness_N_per_m,
-                       sample_time_s
-    [fractional_operator]  band and order, and the discrete first-order sections at the control rate
+    [strategy]         name (soft, hard, passive, sh, add, pdd, shadd, efc), sample_time_s and the strategy's
+                       settings: level (passive), secondary_stiffness_N_per_m (pdd),
+                       frequency_selector_rad_per_s (shadd); for efc c_sky_Ns_per_m, alpha, beta_s_per_m,
+                       isolation_stiffness_N_per_m
+    [fractional_operator]  (efc only) band and order, and the discrete first-order sections at the control rate
                        (gain, numerator_0, numerator_1, denominator_1): y = gain * prod (b0 + b1 q^-1)/(1 + a1 q^-1)
     [sensing]          cutoff_Hz, delay_s, butterworth_numerator, butterworth_denominator (bilinear, prewarped)
     [sensor_scaling]   SI value = <signal>_scale * raw + <signal>_offset, per measured signal
@@ -43,8 +51,15 @@ from typing import Any
 import numpy as np
 
 from efclab.backend import CASADI, NUMPY, Operations
+from efclab.control.base import Strategy
 from efclab.control.sensing import SIGNAL_NAMES, SensingChain, SensingSettings, butterworth_lowpass_coefficients
-from efclab.control.strategies import SECONDARY_LATERAL_STIFFNESS_N_PER_M, EnergyFlowControl
+from efclab.control.strategies import (
+    PASSIVE_LEVELS,
+    SECONDARY_LATERAL_STIFFNESS_N_PER_M,
+    EnergyFlowControl,
+    Passive,
+    make_strategy,
+)
 from efclab.errors import InputError
 from efclab.fileio import package_versions, sha256_of_file, write_text_atomic
 from efclab.models.damper.base import Demand, Measurement
@@ -53,6 +68,8 @@ from efclab.models.damper.ideal_damper import damping_for_demand
 CONFIG_FORMAT = "efclab-controller-config"
 CONFIG_VERSION = 1
 STEP_FUNCTION_NAME = "efclab_controller_step"
+PARAMETRIC_STEP_FUNCTION_NAME = "efclab_controller_parametric_step"
+CONSTANTS_FUNCTION_NAME = "efclab_controller_constants"
 _SI_UNITS = {
     "carbody_acceleration": "m_per_s2",
     "carbody_velocity": "m_per_s",
@@ -206,36 +223,40 @@ def damper_command_from_dict(mapping: Mapping[str, Any]) -> IdealDamperCommand |
 class ControllerConfig:
     """Everything the real-time controller needs, plus where it came from."""
 
-    strategy: EnergyFlowControl
+    strategy: Strategy
     sensing: SensingSettings
     damper_command: IdealDamperCommand | MRInverseCommand
     scaling: SensorScaling = field(default_factory=SensorScaling)
     provenance: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if not math.isclose(self.strategy.sample_time_s, self.sensing.sample_time_s, rel_tol=1e-12):
+        sample_time = getattr(self.strategy, "sample_time_s", None)
+        if sample_time is not None and not math.isclose(sample_time, self.sensing.sample_time_s, rel_tol=1e-12):
             raise ValueError("ControllerConfig: the strategy and the sensing chain need the same sample_time_s")
+        if self.strategy.name not in (*EXPORTABLE_STRATEGY_NAMES, "passive"):
+            raise ValueError(f"ControllerConfig: strategy {self.strategy.name!r} is not exportable")
+
+    @property
+    def sample_time_s(self) -> float:
+        """The control step, s."""
+        return self.sensing.sample_time_s
 
     def to_document(self) -> dict[str, Any]:
         """The TOML document (nested dicts of plain numbers and strings)."""
         strategy = self.strategy
-        cascade = strategy.fractional_operator.cascade
         document: dict[str, Any] = {
             "meta": {
                 "format": CONFIG_FORMAT,
                 "version": CONFIG_VERSION,
-                "description": "EFC controller of one secondary lateral damper, stepped every sample_time_s",
+                "description": f"{strategy.name} controller of one secondary lateral damper, stepped every "
+                "sample_time_s",
                 "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
             },
-            "strategy": {
-                "name": strategy.name,
-                "c_sky_Ns_per_m": strategy.c_sky_Ns_per_m,
-                "alpha": strategy.fractional_order,
-                "beta_s_per_m": strategy.beta_s_per_m,
-                "isolation_stiffness_N_per_m": strategy.isolation_stiffness_N_per_m,
-                "sample_time_s": strategy.sample_time_s,
-            },
-            "fractional_operator": {
+            "strategy": _strategy_table(strategy, self.sample_time_s),
+        }
+        if isinstance(strategy, EnergyFlowControl):
+            cascade = strategy.fractional_operator.cascade
+            document["fractional_operator"] = {
                 "method": "Oustaloup, 2N+1 first-order sections, each discretised by Tustin",
                 "band_low_rad_per_s": strategy.band_low_rad_per_s,
                 "band_high_rad_per_s": strategy.band_high_rad_per_s,
@@ -245,7 +266,8 @@ class ControllerConfig:
                 "numerator_0": list(cascade.numerator_0),
                 "numerator_1": list(cascade.numerator_1),
                 "denominator_1": list(cascade.denominator_1),
-            },
+            }
+        document |= {
             "sensing": {
                 "signals": list(SIGNAL_NAMES),
                 "cutoff_Hz": self.sensing.cutoff_Hz if self.sensing.cutoff_Hz is not None else 0.0,
@@ -281,24 +303,7 @@ class ControllerConfig:
             if meta.get("format") != CONFIG_FORMAT or meta.get("version") != CONFIG_VERSION:
                 raise ValueError(f"not an efclab controller config of version {CONFIG_VERSION}")
             strategy_table = document["strategy"]
-            if strategy_table["name"] != "efc":
-                raise ValueError(f"strategy {strategy_table['name']!r} is not exportable (only efc)")
-            fractional = document["fractional_operator"]
-            strategy = EnergyFlowControl(
-                c_sky_Ns_per_m=strategy_table["c_sky_Ns_per_m"],
-                fractional_order=strategy_table["alpha"],
-                beta_s_per_m=strategy_table["beta_s_per_m"],
-                isolation_stiffness_N_per_m=strategy_table["isolation_stiffness_N_per_m"],
-                band_low_rad_per_s=fractional["band_low_rad_per_s"],
-                band_high_rad_per_s=fractional["band_high_rad_per_s"],
-                approximation_order=fractional["approximation_order"],
-                sample_time_s=strategy_table["sample_time_s"],
-                start_in_steady_state=fractional["start_in_steady_state"],
-            )
-            cascade = strategy.fractional_operator.cascade
-            _check_listed(where, "fractional_operator.gain", [fractional["gain"]], [cascade.gain])
-            for name in ("numerator_0", "numerator_1", "denominator_1"):
-                _check_listed(where, f"fractional_operator.{name}", fractional[name], getattr(cascade, name))
+            strategy = _strategy_from_document(document, where)
             sensing_table = document["sensing"]
             cutoff = float(sensing_table["cutoff_Hz"]) or None
             sensing = SensingSettings(
@@ -350,6 +355,67 @@ def _check_listed(where: str, name: str, listed: Any, expected: Any) -> None:
         raise ValueError(f"{name} does not match the coefficients its parameters give (edited by hand?)")
 
 
+EXPORTABLE_STRATEGY_NAMES: tuple[str, ...] = ("soft", "hard", "sh", "add", "pdd", "shadd", "efc")
+
+
+def _strategy_table(strategy: Strategy, sample_time_s: float) -> dict[str, Any]:
+    """The [strategy] table: name, control step and the strategy's settings (EFC's under its historic keys)."""
+    if isinstance(strategy, EnergyFlowControl):
+        return {
+            "name": strategy.name,
+            "c_sky_Ns_per_m": strategy.c_sky_Ns_per_m,
+            "alpha": strategy.fractional_order,
+            "beta_s_per_m": strategy.beta_s_per_m,
+            "isolation_stiffness_N_per_m": strategy.isolation_stiffness_N_per_m,
+            "sample_time_s": strategy.sample_time_s,
+        }
+    table: dict[str, Any] = {"name": strategy.name, "sample_time_s": sample_time_s}
+    if isinstance(strategy, Passive):
+        table["level"] = strategy.level  # dimensionless in [0, 1]: soft 0.3, hard 0.7
+    else:
+        table |= strategy.settings()  # type: ignore[attr-defined]
+    return table
+
+
+def _strategy_from_document(document: Mapping[str, Any], where: str) -> Strategy:
+    table = dict(document["strategy"])
+    name = table.pop("name")
+    sample_time_s = table.pop("sample_time_s")
+    if name == "efc":
+        fractional = document["fractional_operator"]
+        strategy = EnergyFlowControl(
+            c_sky_Ns_per_m=table["c_sky_Ns_per_m"],
+            fractional_order=table["alpha"],
+            beta_s_per_m=table["beta_s_per_m"],
+            isolation_stiffness_N_per_m=table["isolation_stiffness_N_per_m"],
+            band_low_rad_per_s=fractional["band_low_rad_per_s"],
+            band_high_rad_per_s=fractional["band_high_rad_per_s"],
+            approximation_order=fractional["approximation_order"],
+            sample_time_s=sample_time_s,
+            start_in_steady_state=fractional["start_in_steady_state"],
+        )
+        cascade = strategy.fractional_operator.cascade
+        _check_listed(where, "fractional_operator.gain", [fractional["gain"]], [cascade.gain])
+        for key in ("numerator_0", "numerator_1", "denominator_1"):
+            _check_listed(where, f"fractional_operator.{key}", fractional[key], getattr(cascade, key))
+        return strategy
+    if name in (*PASSIVE_LEVELS, "passive"):
+        strategy = Passive(level=table.pop("level"))
+        if name != strategy.name:
+            raise ValueError(f"strategy {name!r} has level {strategy.level}, which is {strategy.name!r}")
+    elif name in EXPORTABLE_STRATEGY_NAMES:
+        try:
+            strategy = make_strategy(name, **table)
+        except InputError as error:
+            raise ValueError(str(error)) from None
+        table = {}
+    else:
+        raise ValueError(f"strategy {name!r} is not exportable; valid: {', '.join(EXPORTABLE_STRATEGY_NAMES)}")
+    if table:
+        raise ValueError(f"strategy {name!r}: unknown setting(s) {', '.join(sorted(table))}")
+    return strategy
+
+
 def _plain(value: Any) -> Any:
     """TOML has no null and no non-finite-safe floats everywhere: drop None, stringify what is not plain."""
     if isinstance(value, Mapping):
@@ -366,8 +432,9 @@ def _plain(value: Any) -> Any:
 class ExportedController:
     """The controller a config describes, written once for NumPy and CasADi.
 
-    State: [sensing chain state, EFC state]; inputs: the four raw sensor values in ``SIGNAL_NAMES`` order;
-    outputs: next state, command (clipped to the limits), desired force F_d in N, allocation factor lambda.
+    State: [sensing chain state, strategy state]; inputs: the four raw sensor values in ``SIGNAL_NAMES`` order;
+    outputs: next state, command (clipped to the limits), the demand (desired force F_d in N, or the damping
+    level in [0, 1] of a level strategy), allocation factor lambda (EFC; 0 for the others).
     """
 
     def __init__(self, config: ControllerConfig):
@@ -382,17 +449,34 @@ class ExportedController:
     def initial_state(self) -> np.ndarray:
         return np.concatenate([self.sensing.initial_state(), self.strategy.initial_state()])
 
-    def step(self, operations: Operations, state: Any, raw: Any) -> tuple[Any, Any, Any, Any]:
-        """One control step: (next state, command, desired force N, allocation factor)."""
+    def parameters(self) -> dict[str, float]:
+        """The step's parameters and their values: the strategy's tunable settings, then the command limits."""
+        lower, upper = self.config.damper_command.limits
+        values = dict(self.strategy.tunable_parameters())  # type: ignore[attr-defined]
+        return values | {"command_minimum": float(lower), "command_maximum": float(upper)}
+
+    def step(
+        self, operations: Operations, state: Any, raw: Any, parameters: Mapping[str, Any] | None = None
+    ) -> tuple[Any, Any, Any, Any]:
+        """One control step: (next state, command, demand, allocation factor).
+
+        ``parameters`` (numbers or CasADi symbols, names of :meth:`parameters`) replace the config's values.
+        """
+        strategy = self.strategy
+        lower, upper = self.config.damper_command.limits
+        if parameters is not None:
+            values = dict(parameters)
+            lower = values.pop("command_minimum", lower)
+            upper = values.pop("command_maximum", upper)
+            strategy = strategy.with_parameters(values) if values else strategy  # type: ignore[attr-defined]
         scaling = self.config.scaling
         signals = [scaling.scale[index] * raw[index] + scaling.offset[index] for index in range(len(SIGNAL_NAMES))]
         sensing_size = self.sensing.state_size
         sensing_state = state[0:sensing_size] if sensing_size else state
         strategy_state = state[sensing_size : self.state_size]
         sensing_next, measured = self.sensing.step(operations, sensing_state, Measurement(*signals), None)
-        output = self.strategy.step(operations, strategy_state, measured)
-        command = self.config.damper_command.command(operations, self.strategy.demand, output.value, measured)
-        lower, upper = self.config.damper_command.limits
+        output = strategy.step(operations, strategy_state, measured)
+        command = self.config.damper_command.command(operations, strategy.demand, output.value, measured)
         command = operations.clip(command, lower, upper)
         parts = [sensing_next, output.state] if sensing_size else [output.state]
         return operations.vertcat(*parts), command, output.value, output.allocation
@@ -427,33 +511,56 @@ class ExportedController:
             ["next_state", "command", "force_N", "allocation"],
         )
 
+    def parametric_functions(self):
+        """The step with its parameters as inputs, split as the compiled closed loop splits its step.
 
-def controller_config_for(
-    c_sky_Ns_per_m: float,
-    alpha: float,
-    beta_s_per_m: float,
+        Returns ``(step, constants)``: ``constants(p) -> q`` computes, once, everything that depends only on the
+        parameters p (:meth:`parameters` order; e.g. the Oustaloup sections of alpha), and
+        ``step(state, raw, q) -> (next_state, command, demand, allocation)`` is the 1 ms step
+        (CasADi ``extract_parametric``, repeated subexpressions computed once with ``cse``).
+        """
+        import casadi
+
+        names = list(self.parameters())
+        state = casadi.SX.sym("state", self.state_size)
+        raw = casadi.SX.sym("raw", len(SIGNAL_NAMES))
+        p = casadi.SX.sym("p", len(names))
+        outputs = self.step(CASADI, state, raw, {name: p[index] for index, name in enumerate(names)})
+        outputs = [casadi.densify(casadi.SX(output)) for output in outputs]
+        expressions, symbols, parametric = casadi.extract_parametric(outputs, p)
+        expressions = [casadi.densify(expression) for expression in casadi.cse(expressions)]
+        q = casadi.vertcat(p, *symbols)
+        step = casadi.Function(
+            PARAMETRIC_STEP_FUNCTION_NAME,
+            [state, raw, q],
+            expressions,
+            ["state", "raw", "q"],
+            ["next_state", "command", "demand", "allocation"],
+        )
+        constants = casadi.Function(
+            CONSTANTS_FUNCTION_NAME, [p], [casadi.densify(casadi.vertcat(p, *parametric))], ["p"], ["q"]
+        )
+        return step, constants
+
+
+def config_for_strategy(
+    strategy: Strategy,
     damper_command: IdealDamperCommand | MRInverseCommand | None = None,
     sensing: SensingSettings | None = None,
     scaling: SensorScaling | None = None,
     provenance: Mapping[str, Any] | None = None,
-    isolation_stiffness_N_per_m: float = SECONDARY_LATERAL_STIFFNESS_N_PER_M,
-    sample_time_s: float = 1e-3,
 ) -> ControllerConfig:
-    """A config for given EFC parameters; damper command defaults to the shipped ideal damper's range."""
+    """A config for any exportable strategy; damper command defaults to the shipped ideal damper's range.
+
+    The sensing settings keep only filter, delay and start (the target runs without simulated noise).
+    """
     if damper_command is None:
         from efclab.models.damper.ideal_damper import IdealDamper
 
         damper = IdealDamper.from_file()
         damper_command = IdealDamperCommand(damper.minimum_damping_Ns_per_m, damper.maximum_damping_Ns_per_m)
+    sample_time_s = getattr(strategy, "sample_time_s", None) or (sensing.sample_time_s if sensing else 1e-3)
     sensing = sensing or SensingSettings(sample_time_s=sample_time_s)
-    strategy = EnergyFlowControl(
-        c_sky_Ns_per_m=c_sky_Ns_per_m,
-        fractional_order=alpha,
-        beta_s_per_m=beta_s_per_m,
-        isolation_stiffness_N_per_m=isolation_stiffness_N_per_m,
-        sample_time_s=sample_time_s,
-    )
-    # The target runs without simulated noise: keep only the filter and delay of the sensing chain.
     sensing = SensingSettings(
         cutoff_Hz=sensing.cutoff_Hz,
         delay_s=sensing.delay_s,
@@ -467,6 +574,28 @@ def controller_config_for(
         scaling=scaling or SensorScaling(),
         provenance=dict(provenance or {}),
     )
+
+
+def controller_config_for(
+    c_sky_Ns_per_m: float,
+    alpha: float,
+    beta_s_per_m: float,
+    damper_command: IdealDamperCommand | MRInverseCommand | None = None,
+    sensing: SensingSettings | None = None,
+    scaling: SensorScaling | None = None,
+    provenance: Mapping[str, Any] | None = None,
+    isolation_stiffness_N_per_m: float = SECONDARY_LATERAL_STIFFNESS_N_PER_M,
+    sample_time_s: float = 1e-3,
+) -> ControllerConfig:
+    """A config for given EFC parameters; damper command defaults to the shipped ideal damper's range."""
+    strategy = EnergyFlowControl(
+        c_sky_Ns_per_m=c_sky_Ns_per_m,
+        fractional_order=alpha,
+        beta_s_per_m=beta_s_per_m,
+        isolation_stiffness_N_per_m=isolation_stiffness_N_per_m,
+        sample_time_s=sample_time_s,
+    )
+    return config_for_strategy(strategy, damper_command, sensing, scaling, provenance)
 
 
 def write_controller_config(

@@ -576,3 +576,84 @@ def vehicle_track_inputs(
     speed_profile = speed_profile if speed_profile is not None else ConstantSpeed(vehicle.speed_m_per_s)
     distances = tuple(delay * vehicle.speed_m_per_s for delay in vehicle.track_input_delays_s)
     return track_input_series(tuple(vehicle.track_input_names), distances, irregularity, speed_profile, time_s)
+
+
+@dataclass(frozen=True)
+class FadedIrregularity(TrackIrregularity):
+    """An irregularity that is zero up to ``start_m`` and fades in (raised cosine) over ``length_m``."""
+
+    base: TrackIrregularity
+    start_m: float
+    length_m: float
+
+    def _taper(self, distance_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        distance = np.asarray(distance_m, dtype=float)
+        if self.length_m <= 0:
+            taper = (distance >= self.start_m).astype(float)
+            return taper, np.zeros_like(distance)
+        fraction = np.clip((distance - self.start_m) / self.length_m, 0.0, 1.0)
+        taper = 0.5 - 0.5 * np.cos(np.pi * fraction)
+        inside = (fraction > 0.0) & (fraction < 1.0)
+        slope = np.where(inside, 0.5 * np.pi / self.length_m * np.sin(np.pi * fraction), 0.0)
+        return taper, slope
+
+    def _clipped(self, distance_m: np.ndarray) -> np.ndarray:
+        # Before start_m the base is not needed (and a sampled track may not exist there).
+        return np.maximum(np.asarray(distance_m, dtype=float), self.start_m)
+
+    def alignment_m(self, distance_m):
+        taper, _ = self._taper(distance_m)
+        return taper * self.base.alignment_m(self._clipped(distance_m))
+
+    def cross_level_m(self, distance_m):
+        taper, _ = self._taper(distance_m)
+        return taper * self.base.cross_level_m(self._clipped(distance_m))
+
+    def alignment_slope(self, distance_m):
+        taper, slope = self._taper(distance_m)
+        clipped = self._clipped(distance_m)
+        return slope * self.base.alignment_m(clipped) + taper * self.base.alignment_slope(clipped)
+
+    def cross_level_slope(self, distance_m):
+        taper, slope = self._taper(distance_m)
+        clipped = self._clipped(distance_m)
+        return slope * self.base.cross_level_m(clipped) + taper * self.base.cross_level_slope(clipped)
+
+
+@dataclass(frozen=True)
+class HeldRamp(SpeedProfile):
+    """A constant ``start_speed`` for ``hold_s``, then a linear ramp to ``end_speed`` over ``ramp_s``, then constant.
+
+    Attributes
+    ----------
+    start_speed, end_speed : m/s (> 0)
+    hold_s, ramp_s : s
+    """
+
+    start_speed: float
+    end_speed: float
+    hold_s: float
+    ramp_s: float
+
+    def __post_init__(self) -> None:
+        if not (self.start_speed > 0 and self.end_speed > 0 and self.hold_s >= 0 and self.ramp_s > 0):
+            raise InputError("a held speed ramp needs positive speeds, hold >= 0 and ramp > 0")
+
+    @property
+    def acceleration_m_per_s2(self) -> float:
+        return (self.end_speed - self.start_speed) / self.ramp_s
+
+    def speed_m_per_s(self, time_s):
+        ramp_time = np.clip(np.asarray(time_s, dtype=float) - self.hold_s, 0.0, self.ramp_s)
+        return self.start_speed + self.acceleration_m_per_s2 * ramp_time
+
+    def distance_m(self, time_s):
+        time = np.asarray(time_s, dtype=float)
+        ramp_time = np.clip(time - self.hold_s, 0.0, self.ramp_s)
+        after = np.clip(time - self.hold_s - self.ramp_s, 0.0, None)
+        return (
+            self.start_speed * np.minimum(time, self.hold_s)
+            + self.start_speed * ramp_time
+            + 0.5 * self.acceleration_m_per_s2 * ramp_time**2
+            + self.end_speed * after
+        )

@@ -102,7 +102,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _settings(arguments: argparse.Namespace, duration_s: float | None = None, **changes):
-    from efclab.simulate.evaluation import read_track_settings, settings_for
+    from efclab.simulate.evaluation_settings import read_track_settings, settings_for
 
     delay_ms = getattr(arguments, "delay_ms", 0.0)
     if not (math.isfinite(delay_ms) and delay_ms >= 0):
@@ -129,7 +129,7 @@ def _input_files(arguments: argparse.Namespace) -> list[Path]:
 
 
 def _format_table(rows, soft) -> str:
-    from efclab.simulate.evaluation import change_against_soft_percent
+    from efclab.simulate.full_vehicle_runs import change_against_soft_percent
 
     header = (
         f"{'strategy':<9}{'Sperling':>16}{'jerk RMS / m/s^3':>22}{'deflection RMS / mm':>24}"
@@ -154,15 +154,10 @@ def _format_table(rows, soft) -> str:
 
 
 def run_evaluate_command(arguments: argparse.Namespace) -> int:
-    from efclab.simulate.evaluation import (
-        change_against_soft_percent,
-        check_condition,
-        critical_speed_km_per_h,
-        describe_damper,
-        evaluate_strategies,
-        load_damper,
-        parse_strategies,
-    )
+    from efclab.simulate.conditions import check_condition, critical_speed_km_per_h
+    from efclab.simulate.damper_choice import describe_damper, load_damper
+    from efclab.simulate.evaluation_settings import parse_strategies
+    from efclab.simulate.full_vehicle_runs import change_against_soft_percent, evaluate_strategies
 
     names = parse_strategies(arguments.strategies)
     check_condition(arguments.profile, arguments.speed)
@@ -214,8 +209,10 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
     import dataclasses
 
     from efclab.fileio import manifest, write_json_atomic
-    from efclab.simulate.evaluation import check_condition, describe_damper, load_damper, parse_strategies
-    from efclab.simulate.experiments import CompareSettings, run_compare, write_compare
+    from efclab.simulate.compare import CompareSettings, run_compare, write_compare
+    from efclab.simulate.conditions import check_condition
+    from efclab.simulate.damper_choice import describe_damper, load_damper
+    from efclab.simulate.evaluation_settings import parse_strategies
 
     names = parse_strategies(arguments.strategies)
     skip = {item.strip() for item in arguments.skip.split(",") if item.strip()}
@@ -268,7 +265,8 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
 
 def run_calibrate_command(arguments: argparse.Namespace) -> int:
     from efclab.fileio import write_text_atomic
-    from efclab.simulate.evaluation import calibrate_track, load_damper, track_file_text
+    from efclab.simulate.damper_choice import load_damper
+    from efclab.simulate.track_calibration import calibrate_track, track_file_text
 
     _positive(arguments.target, "--target")
     if arguments.seeds < 1:

@@ -2,7 +2,7 @@
 
 One evaluation at a parameter point (c_sky, alpha, beta) simulates EFC on both bogies for every condition
 (profile x speed, the paper: {lm, worn} x {80, 100} km/h) on the random track of the objective's seed, through
-:func:`efclab.simulate.evaluation.evaluate_indices` (compiled closed loop, MR or ideal dampers, sensing chain,
+:func:`efclab.simulate.full_vehicle_runs.evaluate_indices` (compiled closed loop, MR or ideal dampers, sensing chain,
 the paper's indices over the evaluation window), and divides its Sperling index, RMS jerk and RMS deflection by
 the soft suspension's on the same track. The soft reference does not depend on the EFC parameters: it is
 computed once per (profile, speed, seed) — by :meth:`FullVehicleObjective.prepare`, in parallel on the
@@ -40,7 +40,7 @@ _LOCK = threading.Lock()  # a Dask worker may run several evaluations in threads
 
 def _damper(damper_file: str | None) -> Any:
     """The damper model of a file (None: the evaluation's default damper), loaded once per process."""
-    from efclab.simulate.evaluation import load_damper
+    from efclab.simulate.damper_choice import load_damper
 
     with _LOCK:
         if damper_file not in _DAMPERS:
@@ -59,7 +59,7 @@ def _ride_indices(
     settings: Any,
 ) -> RideIndices:
     """Sperling, RMS jerk and RMS deflection of one simulated condition (module-level: picklable)."""
-    from efclab.simulate.evaluation import evaluate_indices
+    from efclab.simulate.full_vehicle_runs import evaluate_indices
 
     indices = evaluate_indices(
         profile,
@@ -85,7 +85,7 @@ class FullVehicleObjective:
     seed : irregularity seed of every condition (the same track for EFC and soft)
     duration_s : evaluated time of each simulation, s (after the evaluation's lead-in)
     damper_file : damper file (.json MR, .toml ideal), or None for the evaluation's default damper
-    settings : :class:`efclab.simulate.evaluation.EvaluationSettings` (None: its defaults)
+    settings : :class:`efclab.simulate.evaluation_settings.EvaluationSettings` (None: its defaults)
     soft_reference : (profile, speed, soft indices) per condition, filled by :meth:`prepare`
     """
 
@@ -155,11 +155,7 @@ class FullVehicleObjective:
         return dataclasses.replace(self, soft_reference=self.soft_reference + tuple(computed))
 
     def __call__(self, point: ParameterPoint) -> ObjectiveResult:
-        parameters = {
-            "c_sky_Ns_per_m": point.c_sky_Ns_per_m,
-            "fractional_order": point.alpha,
-            "beta_s_per_m": point.beta,
-        }
+        parameters = point.strategy_parameters()
         conditions = []
         for profile, speed in self.conditions:
             efc = _ride_indices(
@@ -173,7 +169,7 @@ class FullVehicleObjective:
         return dataclasses.replace(self, seed=seed, soft_reference=())
 
     def evaluation_settings(self) -> Any:
-        from efclab.simulate.evaluation import EvaluationSettings
+        from efclab.simulate.evaluation_settings import EvaluationSettings
 
         settings = self.settings if self.settings is not None else EvaluationSettings()
         return dataclasses.replace(settings, duration_s=self.duration_s)
@@ -197,7 +193,7 @@ class FullVehicleObjective:
 
     def describe(self) -> dict[str, Any]:
         from efclab.fileio import sha256_of_file
-        from efclab.simulate.evaluation import describe_damper
+        from efclab.simulate.damper_choice import describe_damper
 
         description: dict[str, Any] = {
             "objective": "full-vehicle L_tos (Eq. 39), EFC relative to soft",
@@ -227,7 +223,7 @@ def full_vehicle_objective(
     settings: Any = None,
 ) -> FullVehicleObjective:
     """The full-vehicle L_tos objective; checks the damper file and the conditions up front (InputError)."""
-    from efclab.simulate.evaluation import check_condition
+    from efclab.simulate.conditions import check_condition
 
     objective = FullVehicleObjective(
         profiles=tuple(profiles),

@@ -185,3 +185,45 @@ def test_generated_c_of_the_mr_controller_matches_python(tmp_path, mr_command):
     for column, name in enumerate(("command", "force_N", "allocation")):
         scale = np.max(np.abs(python[name]))
         assert np.max(np.abs(compiled[:, column] - python[name])) <= 1e-9 * scale, name
+
+
+@pytest.mark.parametrize("name", ["soft", "hard", "sh", "add", "pdd", "shadd", "efc"])
+def test_every_strategy_exports_reads_back_and_runs_as_the_library_parts(name, tmp_path):
+    from efclab.control.strategies import make_strategy
+    from efclab.export.config import config_for_strategy
+
+    strategy = make_strategy(name)
+    path = tmp_path / f"{name}.toml"
+    config_for_strategy(strategy).write(path)
+    config = ControllerConfig.read(path)
+    assert config.strategy == strategy
+    controller = ExportedController(config)
+    raw = recorded_sequence(tmp_path / "record.csv", steps=400)
+    outputs = controller.run(raw)
+    chain = SensingChain(config.sensing)
+    chain_state, strategy_state = chain.initial_state(), strategy.initial_state()
+    low, high = config.damper_command.limits
+    for index, row in enumerate(raw):
+        chain_state, measured = chain.step(NUMPY, chain_state, Measurement(*row), None)
+        output = strategy.step(NUMPY, strategy_state, measured)
+        strategy_state = output.state
+        expected = config.damper_command.command(NUMPY, strategy.demand, output.value, measured)
+        assert outputs["command"][index] == pytest.approx(float(np.clip(expected, low, high)), rel=1e-12)
+    # the parametric step (parameters as inputs, as in an FMU) is the same controller
+    step, constants = controller.parametric_functions()
+    q = np.asarray(constants(list(controller.parameters().values()))).ravel()
+    state = controller.initial_state()
+    for index, row in enumerate(raw[:200]):
+        state, command, _, _ = (np.asarray(value).ravel() for value in step(state, row, q))
+        assert command[0] == pytest.approx(outputs["command"][index], rel=1e-12, abs=1e-12)
+
+
+def test_an_unknown_strategy_setting_names_the_file(tmp_path):
+    from efclab.control.strategies import make_strategy
+    from efclab.export.config import config_for_strategy
+
+    path = tmp_path / "pdd.toml"
+    config_for_strategy(make_strategy("pdd")).write(path)
+    path.write_text(path.read_text().replace("secondary_stiffness_N_per_m", "stiffness_N_per_m", 1))
+    with pytest.raises(InputError, match=r"pdd\.toml.*unknown setting"):
+        ControllerConfig.read(path)

@@ -5,7 +5,7 @@ import json
 import pytest
 
 from efclab.cli import main
-from efclab.simulate import evaluation as ev
+from efclab.simulate import damper_choice, evaluation_settings, full_vehicle_runs, loop_cache
 
 
 def test_evaluate_json_gives_the_paper_indices(capsys):
@@ -16,8 +16,8 @@ def test_evaluate_json_gives_the_paper_indices(capsys):
     row = payload["results"][0]
     for key in ("sperling", "jerk_rms_m_per_s3", "deflection_rms_mm", "track_shift_force_max_kN"):
         assert isinstance(row[key], float) and row[key] > 0
-    expected = ev.evaluate_indices("lm", 80.0, "efc", duration_s=5.0)
-    soft = ev.evaluate_indices("lm", 80.0, "soft", duration_s=5.0)
+    expected = full_vehicle_runs.evaluate_indices("lm", 80.0, "efc", duration_s=5.0)
+    soft = full_vehicle_runs.evaluate_indices("lm", 80.0, "soft", duration_s=5.0)
     assert row["sperling"] == expected.sperling
     assert row["change_against_soft_percent"]["sperling"] == pytest.approx(
         100 * (soft.sperling - expected.sperling) / soft.sperling
@@ -75,10 +75,10 @@ def tiny_state_limit(monkeypatch):
     def settings(self, substeps):
         return SimulationSettings(control_step_s=self.control_step_s, substeps=substeps, state_limit=1e-6)
 
-    ev.clear_cache()
-    monkeypatch.setattr(ev.EvaluationSettings, "simulation_settings", settings)
+    loop_cache.clear_cache()
+    monkeypatch.setattr(evaluation_settings.EvaluationSettings, "simulation_settings", settings)
     yield
-    ev.clear_cache()
+    loop_cache.clear_cache()
 
 
 def test_a_divergent_simulation_is_reported_with_its_time(tiny_state_limit, capsys):
@@ -92,13 +92,15 @@ def test_calibrate_track_writes_a_file_that_gives_the_target(tmp_path, capsys):
     assert main(["calibrate-track", "--out", str(out), "--seeds", "1", "--target", "2.25", "--json"]) == 0
     payload = json.loads(capsys.readouterr().out)
     assert payload["mean_sperling"] == pytest.approx(2.25, rel=1e-3)
-    track = ev.read_track_settings(out)
+    track = evaluation_settings.read_track_settings(out)
     assert track.amplitude_factor == pytest.approx(payload["amplitude_factor"])
     # calibrated on the default damper, the MR damper's shipped file, which the track file names with its hash
     from efclab.fileio import sha256_of_file
 
     assert payload["damper_file"] == "damper/mr_damper.json"
-    assert payload["damper_sha256"] == sha256_of_file(ev.default_damper_file())
+    assert payload["damper_sha256"] == sha256_of_file(damper_choice.default_damper_file())
     assert f'damper_sha256 = "{payload["damper_sha256"]}"' in out.read_text(encoding="utf-8")
-    settings = ev.EvaluationSettings(track=track)
-    assert ev.evaluate_indices("lm", 80.0, "soft", seed=0, settings=settings).sperling == pytest.approx(2.25, rel=1e-3)
+    settings = evaluation_settings.EvaluationSettings(track=track)
+    assert full_vehicle_runs.evaluate_indices("lm", 80.0, "soft", seed=0, settings=settings).sperling == pytest.approx(
+        2.25, rel=1e-3
+    )

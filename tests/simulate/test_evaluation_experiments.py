@@ -6,14 +6,22 @@ import math
 import numpy as np
 import pytest
 
+from efclab.errors import InputError
 from efclab.models.damper.ideal_damper import IdealDamper
-from efclab.models.track import ConstantSpeed, track_input_series
+from efclab.models.track import ConstantSpeed, FadedIrregularity, HeldRamp, track_input_series
 from efclab.models.vehicle.full_vehicle import build_full_vehicle
-from efclab.simulate import evaluation as ev
-from efclab.simulate import experiments as ex
+from efclab.simulate import (
+    compare,
+    conditions,
+    evaluation_settings,
+    full_vehicle_runs,
+    loop_cache,
+    ramp_and_delay,
+    speed_varying,
+)
 
 DAMPER = IdealDamper.from_file()  # the linear-model checks need the ideal damper
-SETTINGS = ev.EvaluationSettings()
+SETTINGS = evaluation_settings.EvaluationSettings()
 SPEED = 80.0 / 3.6
 
 
@@ -22,11 +30,11 @@ def _relative_difference(a, b) -> float:
 
 
 def _regular_run(settings, irregularity, duration_s, strategy="efc"):
-    compiled = ev.compiled_condition("lm", 80.0, strategy, DAMPER, settings)
+    compiled = loop_cache.compiled_condition("lm", 80.0, strategy, DAMPER, settings)
     time = np.arange(round(duration_s / 1e-3) + 1) * 1e-3
     vehicle = compiled.vehicle
     track = track_input_series(
-        vehicle.track_input_names, ev.wheelset_distances_m(vehicle), irregularity, ConstantSpeed(SPEED), time
+        vehicle.track_input_names, conditions.wheelset_distances_m(vehicle), irregularity, ConstantSpeed(SPEED), time
     )
     return compiled.simulator.simulate(track.values)
 
@@ -35,23 +43,23 @@ def test_speed_varying_loop_with_delay_line_equals_the_constant_speed_loop():
     """The creep damping moved into speed-carrying elements, at constant speed, and the variable delay line at tap
     0 give the constant-speed closed loop; at tap 5 they give the sensing chain's own 5 ms delay (EFC, whose
     desired force the damper realises from the delayed deflection rate as well). Run in 1 s pieces."""
-    irregularity = ev.FadedIrregularity(ev.random_track(SETTINGS.track_settings, 6, 100.0), 0.0, SPEED * 0.5)
-    entry = ex.speed_varying_loop("lm", "efc", DAMPER, SETTINGS, 80.0, maximum_delay_steps=5)
-    profile = ex.HeldRamp(SPEED, SPEED, 1.0, 1.0)
-    names = (ev.FRONT_FLOOR_ACCELERATION, "damper_1_force_N", "damper_2_force_N")
-    for delay_steps, settings in ((0, SETTINGS), (5, ev.EvaluationSettings(delay_s=0.005))):
-        piecewise = ex.simulate_speed_profile(
+    irregularity = FadedIrregularity(conditions.random_track(SETTINGS.track_settings, 6, 100.0), 0.0, SPEED * 0.5)
+    entry = speed_varying.speed_varying_loop("lm", "efc", DAMPER, SETTINGS, 80.0, maximum_delay_steps=5)
+    profile = HeldRamp(SPEED, SPEED, 1.0, 1.0)
+    names = (evaluation_settings.FRONT_FLOOR_ACCELERATION, "damper_1_force_N", "damper_2_force_N")
+    for delay_steps, settings in ((0, SETTINGS), (5, evaluation_settings.EvaluationSettings(delay_s=0.005))):
+        piecewise = speed_varying.simulate_speed_profile(
             entry, irregularity, profile, 3.0, names, SETTINGS, piece_s=1.0, delay_steps=delay_steps
         )
         plain = _regular_run(settings, irregularity, 3.0)
         for name in names:
             assert _relative_difference(piecewise[name], plain[name]) < 1e-10, (delay_steps, name)
-    with pytest.raises(ev.InputError):
-        ex.simulate_speed_profile(entry, irregularity, profile, 1.0, names, SETTINGS, delay_steps=6)
+    with pytest.raises(InputError):
+        speed_varying.simulate_speed_profile(entry, irregularity, profile, 1.0, names, SETTINGS, delay_steps=6)
 
 
 def test_held_ramp_distance_is_the_integral_of_its_speed():
-    profile = ex.HeldRamp(10.0, 30.0, 5.0, 20.0)
+    profile = HeldRamp(10.0, 30.0, 5.0, 20.0)
     time = np.linspace(0.0, 40.0, 400001)
     speed = profile.speed_m_per_s(time)
     integral = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(time))])
@@ -59,33 +67,33 @@ def test_held_ramp_distance_is_the_integral_of_its_speed():
     assert profile.speed_m_per_s(np.array([4.0, 15.0, 30.0])) == pytest.approx([10.0, 20.0, 30.0])
 
 
-DELAY_STUDY = ex.DelayStudySettings(
+DELAY_STUDY = ramp_and_delay.DelayStudySettings(
     profile="lm", delays_ms=(0.0, 5.0), speed_ranges_km_per_h=((80.0, 80.0),), sweep_s=2.0, hold_s=1.0, fade_in_s=0.5
 )
 
 
 @pytest.fixture(scope="module")
 def delay_frame():
-    return ex.delay_study(["efc"], DELAY_STUDY, DAMPER, SETTINGS, seed=0)
+    return ramp_and_delay.delay_study(["efc"], DELAY_STUDY, DAMPER, SETTINGS, seed=0)
 
 
 def test_delay_study_zero_delay_equals_the_plain_evaluation(delay_frame):
     """A 'sweep' from 80 to 80 km/h: the study's RMS acceleration at 0 and 5 ms equals that of the plain
     constant-speed closed loop without and with the sensing chain's 5 ms delay, on the same sinusoid."""
-    irregularity = ex.sinusoid_track(10.0, 0.004, SPEED * DELAY_STUDY.fade_in_s)
+    irregularity = ramp_and_delay.sinusoid_track(10.0, 0.004, SPEED * DELAY_STUDY.fade_in_s)
     duration = DELAY_STUDY.hold_s + DELAY_STUDY.sweep_s
     assert list(delay_frame.columns) == ["strategy", "speed_range_km_per_h", "delay_ms", "acceleration_rms_m_per_s2"]
-    for delay_ms, settings in ((0.0, SETTINGS), (5.0, ev.EvaluationSettings(delay_s=0.005))):
+    for delay_ms, settings in ((0.0, SETTINGS), (5.0, evaluation_settings.EvaluationSettings(delay_s=0.005))):
         result = _regular_run(settings, irregularity, duration)
         sweep = result.time_s >= DELAY_STUDY.hold_s - 1e-9
-        expected = math.sqrt(np.mean(result[ev.FRONT_FLOOR_ACCELERATION][sweep] ** 2))
+        expected = math.sqrt(np.mean(result[evaluation_settings.FRONT_FLOOR_ACCELERATION][sweep] ** 2))
         value = float(delay_frame.loc[delay_frame["delay_ms"] == delay_ms, "acceleration_rms_m_per_s2"].iloc[0])
         assert value == pytest.approx(expected, rel=1e-10)
     values = delay_frame["acceleration_rms_m_per_s2"].to_numpy()
     assert abs(values[1] / values[0] - 1.0) > 1e-4  # the delay changes the response
 
 
-RAMP = ex.SpeedRampSettings(
+RAMP = ramp_and_delay.SpeedRampSettings(
     profile="lm",
     start_speed_km_per_h=60.0,
     end_speed_km_per_h=80.0,
@@ -99,7 +107,7 @@ RAMP = ex.SpeedRampSettings(
 
 @pytest.fixture(scope="module")
 def ramp_frame():
-    return ex.speed_ramp(["soft"], RAMP, DAMPER, SETTINGS, seed=0)
+    return ramp_and_delay.speed_ramp(["soft"], RAMP, DAMPER, SETTINGS, seed=0)
 
 
 def test_speed_ramp_follows_the_quasi_steady_response(ramp_frame):
@@ -139,10 +147,10 @@ def test_documented_findings_of_the_index_table():
     condition: EFC has the lowest jerk of the paper's strategies (soft included) and a better Sperling index than
     soft; ADD or SH-ADD has the best Sperling index; hard or SH the lowest deflection; hard is worse than soft in
     Sperling (the locked MR damper)."""
-    table = ev.evaluate_conditions(seed=0)
+    table = full_vehicle_runs.evaluate_conditions(seed=0)
     paper = ("soft", "hard", "sh", "add", "shadd", "efc")
-    for profile, speed in ev.PAPER_CONDITIONS:
-        rows = {name: table.find(profile, speed, name) for name in ev.STRATEGY_ORDER}
+    for profile, speed in evaluation_settings.PAPER_CONDITIONS:
+        rows = {name: table.find(profile, speed, name) for name in evaluation_settings.STRATEGY_ORDER}
         jerk = {name: row.jerk_rms_m_per_s3 for name, row in rows.items()}
         deflection = {name: row.deflection_rms_mm for name, row in rows.items()}
         sperling = {name: row.sperling for name, row in rows.items()}
@@ -156,20 +164,20 @@ def test_compare_files_are_what_the_report_reads(tmp_path, ramp_frame, delay_fra
     """The compare/*.csv files load with the report's own reader (the contract of its docstring), PNGs beside."""
     from efclab.reports.sections.compare import load_compare
 
-    settings = ex.CompareSettings(
+    settings = compare.CompareSettings(
         conditions=(("lm", 80.0),),
         strategies=("soft", "efc"),
         seed=0,
-        evaluation=ev.EvaluationSettings(duration_s=5.0, lead_in_s=5.0),
-        signals=ex.SignalSettings(),
+        evaluation=evaluation_settings.EvaluationSettings(duration_s=5.0, lead_in_s=5.0),
+        signals=compare.SignalSettings(),
         ramp=None,
         delay=None,
     )
-    result = ex.run_compare(settings, DAMPER)
-    result = ex.CompareResult(
+    result = compare.run_compare(settings, DAMPER)
+    result = compare.CompareResult(
         result.table, result.moving_sperling, result.spectra, result.time_histories, ramp_frame, delay_frame
     )
-    written = ex.write_compare(result, tmp_path / "compare")
+    written = compare.write_compare(result, tmp_path / "compare")
     assert {path.name for path in written} >= {"indices.csv", "delay.csv", "speed_ramp.csv", "indices.png"}
     data = load_compare(tmp_path)
     indices = data.content["indices"]
@@ -213,14 +221,14 @@ def test_seed_table_means_and_rankings_count_each_run(tmp_path):
             }
         )
     frame = pandas.DataFrame(rows)
-    means = ex.seed_means(frame).set_index("strategy")
+    means = compare.seed_means(frame).set_index("strategy")
     assert means.loc["soft", "sperling"] == pytest.approx(2.1)
     assert means.loc["efc", "sperling"] == pytest.approx(2.0)
     assert means.loc["efc", "sperling_std"] == pytest.approx(math.sqrt(0.02))
     assert means.loc["efc", "sperling_change_percent"] == pytest.approx(100 * 0.1 / 2.1)
     assert means.loc["soft", "deflection_rms_mm_change_percent"] == pytest.approx(0.0)
     assert int(means.loc["efc", "seeds"]) == 2
-    rankings = ex.seed_rankings(frame)
+    rankings = compare.seed_rankings(frame)
 
     def count(criterion, strategy):
         selected = rankings[(rankings["criterion"] == criterion) & (rankings["strategy"] == strategy)]
@@ -233,6 +241,6 @@ def test_seed_table_means_and_rankings_count_each_run(tmp_path):
     assert count("lowest jerk_rms_m_per_s3, paper's semi-active", "efc") == 2
     assert count("highest deflection_rms_mm, paper's strategies", "efc") == 2
     assert set(rankings["of_runs"]) == {2}
-    result = ex.CompareResult(ev.IndexTable(()), None, None, None, None, None, seed_table=frame)
-    written = ex.write_compare(result, tmp_path, figures=False)
+    result = compare.CompareResult(full_vehicle_runs.IndexTable(()), None, None, None, None, None, seed_table=frame)
+    written = compare.write_compare(result, tmp_path, figures=False)
     assert {path.name for path in written} == {"indices.csv", "indices_by_seed.csv", "indices_mean.csv", "rankings.csv"}

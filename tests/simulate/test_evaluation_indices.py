@@ -10,9 +10,16 @@ import pytest
 from efclab.control.strategies import make_strategy
 from efclab.errors import InputError
 from efclab.models.damper.ideal_damper import IdealDamper
-from efclab.models.track import ConstantSpeed, SinusoidalIrregularity, spectrum, track_input_series
+from efclab.models.track import ConstantSpeed, FadedIrregularity, SinusoidalIrregularity, spectrum, track_input_series
 from efclab.models.vehicle.modal import track_acceleration_psd
-from efclab.simulate import evaluation as ev
+from efclab.simulate import (
+    conditions,
+    damper_choice,
+    evaluation_settings,
+    full_vehicle_runs,
+    loop_cache,
+    track_calibration,
+)
 from efclab.simulate.reference import simulate_reference
 
 # The linear-model checks need the ideal damper (a Maxwell element), whatever the evaluations' default is.
@@ -26,16 +33,21 @@ def _relative_difference(a, b) -> float:
 def test_compiled_loop_matches_reference_on_the_full_vehicle():
     """EFC on both bogies, noise and the 30 Hz filter: the compiled step and the NumPy reference agree to rounding
     on a random-track run (0.4 s, the irregularity already faded in)."""
-    settings = ev.EvaluationSettings(noise=True, duration_s=5.0, lead_in_s=2.0, fade_in_s=0.0)
-    compiled = ev.compiled_condition("worn", 100.0, "efc", DAMPER, settings)
-    track = ev.condition_track_inputs(compiled.vehicle, 4, settings)
+    settings = evaluation_settings.EvaluationSettings(noise=True, duration_s=5.0, lead_in_s=2.0, fade_in_s=0.0)
+    compiled = loop_cache.compiled_condition("worn", 100.0, "efc", DAMPER, settings)
+    track = conditions.condition_track_inputs(compiled.vehicle, 4, settings)
     steps = 400
     values = track.values[: steps + 1]
-    noise = ev.measurement_noise(compiled.loop, 4, steps, settings)
+    noise = loop_cache.measurement_noise(compiled.loop, 4, steps, settings)
     parameters = {"c_sky_Ns_per_m": 7e4, "fractional_order": 0.35, "beta_s_per_m": 45.0}
     fast = compiled.simulator.simulate(values, noise=noise, parameters=parameters)
     slow = simulate_reference(compiled.loop, values, noise=noise, parameters=parameters)
-    for name in (ev.FRONT_FLOOR_ACCELERATION, "damper_1_force_N", "damper_2_force_N", "controller_2_allocation"):
+    for name in (
+        evaluation_settings.FRONT_FLOOR_ACCELERATION,
+        "damper_1_force_N",
+        "damper_2_force_N",
+        "controller_2_allocation",
+    ):
         assert _relative_difference(fast[name], slow[name]) < 1e-8, name
     assert np.max(np.abs(fast["damper_1_force_N"])) > 100.0  # the run did something
 
@@ -70,21 +82,27 @@ def test_passive_response_to_a_sinusoid_matches_the_frequency_response(strategy,
     series spring acts as a stiffness w^2 c^2 / k_m)."""
     speed = 80.0 / 3.6
     # 30 s lead-in: the lower sway (0.5 Hz, damping ratio 0.09, decay time 3.5 s) must die out to 1e-4
-    settings = ev.EvaluationSettings(duration_s=6.0, lead_in_s=30.0)
-    compiled = ev.compiled_condition("lm", 80.0, strategy, DAMPER, settings)
+    settings = evaluation_settings.EvaluationSettings(duration_s=6.0, lead_in_s=30.0)
+    compiled = loop_cache.compiled_condition("lm", 80.0, strategy, DAMPER, settings)
     vehicle = compiled.vehicle
     row = vehicle.outputs["front_floor_lateral_m"].ravel()
     delays = np.asarray(vehicle.track_input_delays_s)
     for frequency in (0.9, 2.5, 5.0):
         sinusoid = SinusoidalIrregularity(speed / frequency, 0.004, 0.002)
-        irregularity = ev.FadedIrregularity(sinusoid, 0.0, 2.0 * speed)
+        irregularity = FadedIrregularity(sinusoid, 0.0, 2.0 * speed)
         time = np.arange(round(settings.total_s / 1e-3) + 1) * 1e-3
         track = track_input_series(
-            vehicle.track_input_names, ev.wheelset_distances_m(vehicle), irregularity, ConstantSpeed(speed), time
+            vehicle.track_input_names,
+            conditions.wheelset_distances_m(vehicle),
+            irregularity,
+            ConstantSpeed(speed),
+            time,
         )
         result = compiled.simulator.simulate(track.values)
         window = result.window(settings.lead_in_s, settings.total_s)
-        simulated = _steady_amplitude(result[ev.FRONT_FLOOR_ACCELERATION][window], result.time_s[window], frequency)
+        simulated = _steady_amplitude(
+            result[evaluation_settings.FRONT_FLOOR_ACCELERATION][window], result.time_s[window], frequency
+        )
         omega = 2 * np.pi * frequency
         # y_r = A sin(w (t - tau)): complex amplitude -i A e^{-i w tau} (convention of _steady_amplitude)
         inputs = np.where(_input_kinds(vehicle), 0.002, 0.004) * np.exp(-1j * omega * delays) * (-1j)
@@ -113,8 +131,8 @@ def test_soft_on_the_random_track_matches_the_linear_model():
     within 1.5 % (the window is not periodic: leakage and the memory of the input before it). A comparison with
     the expected PSD alone scatters by +-15 % per band: the bogie spacing puts notches 1.4 Hz apart into the
     response, so one realisation's fine structure matters."""
-    settings = ev.EvaluationSettings(duration_s=100.0)
-    run = ev.run_evaluation("lm", 80.0, "soft", seed=1, damper=DAMPER, settings=settings)
+    settings = evaluation_settings.EvaluationSettings(duration_s=100.0)
+    run = full_vehicle_runs.run_evaluation("lm", 80.0, "soft", seed=1, damper=DAMPER, settings=settings)
     vehicle = run.vehicle
     speed = vehicle.speed_m_per_s
     track = settings.track_settings
@@ -128,7 +146,7 @@ def test_soft_on_the_random_track_matches_the_linear_model():
         grid = np.linspace(low, high, 2001)
         expected = np.sum(scaled.alignment_psd(2 * np.pi * grid / speed) * 2 * np.pi / speed) * (grid[1] - grid[0])
         assert abs(math.sqrt(np.sum(line_power[band]) / expected) - 1.0) < 0.08, (low, high)
-    simulated = np.fft.rfft(run.evaluated(ev.FRONT_FLOOR_ACCELERATION))
+    simulated = np.fft.rfft(run.evaluated(evaluation_settings.FRONT_FLOOR_ACCELERATION))
     row = vehicle.outputs["front_floor_lateral_m"].ravel()
     predicted = np.zeros_like(simulated)
     lines = np.nonzero((frequencies >= 0.5) & (frequencies < 10.0))[0]
@@ -164,8 +182,8 @@ def test_soft_on_the_random_track_matches_the_linear_model():
 def test_the_damper_never_injects_power():
     """Semi-active EFC: the power into the Maxwell dashpot, F*dy_cf/dt - d/dt(F^2/2k_m) = F^2/c, is never negative
     (to the differencing error), and the damper takes energy out over the run."""
-    settings = ev.EvaluationSettings(duration_s=5.0, lead_in_s=2.0)
-    run = ev.run_evaluation("lm", 80.0, "efc", {"beta": 60.0}, seed=2, damper=DAMPER, settings=settings)
+    settings = evaluation_settings.EvaluationSettings(duration_s=5.0, lead_in_s=2.0)
+    run = full_vehicle_runs.run_evaluation("lm", 80.0, "efc", {"beta": 60.0}, seed=2, damper=DAMPER, settings=settings)
     dt = settings.control_step_s
     for j in (1, 2):
         force = run.result[f"damper_{j}_force_N"]
@@ -181,11 +199,11 @@ def test_the_damper_never_injects_power():
 def test_parameter_inputs_equal_a_strategy_built_with_those_values():
     """One compiled EFC step serves every (c_sky, alpha, beta): with the tuner's names as inputs it gives what the
     NumPy reference gives for an EFC made with those values."""
-    settings = ev.EvaluationSettings(duration_s=5.0, lead_in_s=1.0, fade_in_s=0.0)
-    compiled = ev.compiled_condition("lm", 80.0, "efc", DAMPER, settings)
-    track = ev.condition_track_inputs(compiled.vehicle, 5, settings).values[:301]
+    settings = evaluation_settings.EvaluationSettings(duration_s=5.0, lead_in_s=1.0, fade_in_s=0.0)
+    compiled = loop_cache.compiled_condition("lm", 80.0, "efc", DAMPER, settings)
+    track = conditions.condition_track_inputs(compiled.vehicle, 5, settings).values[:301]
     values = {"c_sky": 6e4, "alpha": -0.3, "beta": 35.0}
-    fast = compiled.simulator.simulate(track, parameters=ev.canonical_parameters(values))
+    fast = compiled.simulator.simulate(track, parameters=evaluation_settings.canonical_parameters(values))
     built = make_strategy("efc", c_sky_Ns_per_m=6e4, fractional_order=-0.3, beta_s_per_m=35.0)
     from efclab.simulate.closed_loop import ClosedLoop
 
@@ -201,11 +219,11 @@ def test_parameter_inputs_equal_a_strategy_built_with_those_values():
 
 def test_same_seed_same_track_and_a_smooth_start():
     """Every strategy of a seed runs on the same track; the vehicle starts at rest on straight track."""
-    settings = ev.EvaluationSettings(duration_s=5.0)
-    vehicle = ev.condition_vehicle("worn", 80.0)
-    first = ev.condition_track_inputs(vehicle, 7, settings)
-    again = ev.condition_track_inputs(vehicle, 7, settings)
-    other = ev.condition_track_inputs(vehicle, 8, settings)
+    settings = evaluation_settings.EvaluationSettings(duration_s=5.0)
+    vehicle = conditions.condition_vehicle("worn", 80.0)
+    first = conditions.condition_track_inputs(vehicle, 7, settings)
+    again = conditions.condition_track_inputs(vehicle, 7, settings)
+    other = conditions.condition_track_inputs(vehicle, 8, settings)
     np.testing.assert_array_equal(first.values, again.values)
     assert not np.allclose(first.values, other.values)
     assert np.all(first.values[0] == 0.0) and np.all(first.rates[0] == 0.0)
@@ -213,14 +231,14 @@ def test_same_seed_same_track_and_a_smooth_start():
     central = (first.values[2:] - first.values[:-2]) / 2e-3
     assert _relative_difference(central, first.rates[1:-1]) < 2e-3
     noisy = dataclasses.replace(settings, noise=True)
-    assert ev.seed_generators(7)[0].random() == ev.seed_generators(7)[0].random()
-    assert np.array_equal(ev.condition_track_inputs(vehicle, 7, noisy).values, first.values)
+    assert conditions.seed_generators(7)[0].random() == conditions.seed_generators(7)[0].random()
+    assert np.array_equal(conditions.condition_track_inputs(vehicle, 7, noisy).values, first.values)
 
 
 def test_indices_of_a_run():
     """The indices are what their definitions say, computed from the run's own signals."""
-    settings = ev.EvaluationSettings(duration_s=5.0, lead_in_s=5.0)
-    run = ev.run_evaluation("lm", 80.0, "soft", seed=3, damper=DAMPER, settings=settings)
+    settings = evaluation_settings.EvaluationSettings(duration_s=5.0, lead_in_s=5.0)
+    run = full_vehicle_runs.run_evaluation("lm", 80.0, "soft", seed=3, damper=DAMPER, settings=settings)
     window = run.window
     assert np.count_nonzero(window) == 5000
     deflections = [run.result.states[window, : run.vehicle.size] @ row for row in run.vehicle.damper_deflection]
@@ -236,15 +254,15 @@ def test_indices_of_a_run():
 
 def test_conditions_are_checked():
     with pytest.raises(InputError, match=r"critical speed for the worn profile \(157\.5 km/h\)"):
-        ev.check_condition("worn", 160.0)
+        conditions.check_condition("worn", 160.0)
     with pytest.raises(InputError, match="positive"):
-        ev.check_condition("lm", 0.0)
+        conditions.check_condition("lm", 0.0)
     with pytest.raises(InputError, match="unknown wheel profile"):
-        ev.check_condition("new", 80.0)
+        conditions.check_condition("new", 80.0)
     with pytest.raises(InputError, match="unknown strategy"):
-        ev.evaluate_indices("lm", 80.0, "lqr")
+        full_vehicle_runs.evaluate_indices("lm", 80.0, "lqr")
     with pytest.raises(InputError, match="parameter"):
-        ev.canonical_parameters({"alpha": 0.2, "fractional_order": 0.3})
+        evaluation_settings.canonical_parameters({"alpha": 0.2, "fractional_order": 0.3})
 
 
 def test_shipped_calibration_reproduces_its_statement():
@@ -256,27 +274,31 @@ def test_shipped_calibration_reproduces_its_statement():
     from efclab.fileio import data_file, sha256_of_file
     from efclab.models.damper.mr_damper import MRDamperModel
 
-    damper = ev.default_damper()
-    assert ev.DEFAULT_DAMPER == "mr" and isinstance(damper, MRDamperModel)
-    meta = tomllib.loads(data_file(*ev.TRACK_FILE).read_text(encoding="utf-8"))["meta"]
+    damper = damper_choice.default_damper()
+    assert damper_choice.DEFAULT_DAMPER == "mr" and isinstance(damper, MRDamperModel)
+    meta = tomllib.loads(data_file(*evaluation_settings.TRACK_FILE).read_text(encoding="utf-8"))["meta"]
     assert meta["damper_file"] == "damper/mr_damper.json", "the track was not calibrated on the default damper"
-    assert meta["damper_sha256"] == sha256_of_file(ev.default_damper_file()), (
+    assert meta["damper_sha256"] == sha256_of_file(damper_choice.default_damper_file()), (
         "the damper file changed since the track was calibrated: rerun the refresh of docs/evaluation.md"
     )
-    values = [ev.evaluate_indices("lm", 80.0, "soft", seed=seed, damper=damper).sperling for seed in range(8)]
-    assert np.mean(values) == pytest.approx(ev.PAPER_SOFT_LM_80_SPERLING, rel=2e-3)
+    values = [
+        full_vehicle_runs.evaluate_indices("lm", 80.0, "soft", seed=seed, damper=damper).sperling for seed in range(8)
+    ]
+    assert np.mean(values) == pytest.approx(track_calibration.PAPER_SOFT_LM_80_SPERLING, rel=2e-3)
     assert 2.15 < min(values) and max(values) < 2.45
 
 
 def test_calibration_recovers_a_known_factor():
     """Start from half the shipped factor: one update recovers it (W ~ a^0.3 for a linear suspension: soft on the
     ideal damper)."""
-    settings = ev.EvaluationSettings(duration_s=10.0, lead_in_s=10.0)
+    settings = evaluation_settings.EvaluationSettings(duration_s=10.0, lead_in_s=10.0)
     shipped = settings.track_settings
     start = dataclasses.replace(settings, track=dataclasses.replace(shipped, amplitude_factor=0.5))
-    target = ev.evaluate_indices("lm", 80.0, "soft", seed=0, duration_s=10.0, damper=DAMPER, settings=settings)
-    calibration = ev.calibrate_track(target.sperling, (0,), damper=DAMPER, settings=start)
+    target = full_vehicle_runs.evaluate_indices(
+        "lm", 80.0, "soft", seed=0, duration_s=10.0, damper=DAMPER, settings=settings
+    )
+    calibration = track_calibration.calibrate_track(target.sperling, (0,), damper=DAMPER, settings=start)
     assert calibration.track.amplitude_factor == pytest.approx(shipped.amplitude_factor, rel=1e-6)
     assert calibration.iterations == 1
-    text = ev.track_file_text(calibration, settings)
+    text = track_calibration.track_file_text(calibration, settings)
     assert "calibrated" in text and f"{calibration.track.amplitude_factor!r}" in text

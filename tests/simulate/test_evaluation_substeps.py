@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from efclab.models.damper.mr_damper import DESIGN_VELOCITY_M_PER_S, largest_rate_on_sine, load_damper_file
-from efclab.simulate import evaluation
+from efclab.simulate import conditions, damper_choice, evaluation_settings, full_vehicle_runs, loop_cache
 
 
 def _damper():
@@ -20,25 +20,27 @@ def test_damper_rate_scales_with_the_deflection_rate_as_its_jacobian_does():
     scaling is conservative) and within 25 % of it."""
     damper = _damper()
     for velocity in (0.1, 0.2):
-        scaled = evaluation.damper_rate_per_s(damper, velocity)
+        scaled = damper_choice.damper_rate_per_s(damper, velocity)
         measured = max(largest_rate_on_sine(damper, current, velocity) for current in (0.0, 1.0))
         assert measured <= scaled * 1.002 and scaled <= 1.25 * measured, velocity
-    assert evaluation.damper_rate_per_s(damper, DESIGN_VELOCITY_M_PER_S) == pytest.approx(damper.fastest_rate_per_s)
+    assert damper_choice.damper_rate_per_s(damper, DESIGN_VELOCITY_M_PER_S) == pytest.approx(damper.fastest_rate_per_s)
 
 
 def test_a_run_faster_than_its_substeps_allow_is_rerun_with_more(monkeypatch):
     """Substeps chosen for a 0.01 m/s deflection rate cannot serve a run that peaks near 0.1 m/s: the run is
     repeated with the substeps of its peak, and that result is the one a run with those substeps gives."""
     damper = _damper()
-    settings = dataclasses.replace(evaluation.EvaluationSettings(), duration_s=5.0, lead_in_s=1.0, fade_in_s=0.5)
-    monkeypatch.setattr(evaluation, "SUBSTEP_DEFLECTION_RATE_M_PER_S", 0.01)
-    run = evaluation.run_evaluation("lm", 100.0, "pdd", seed=1, damper=damper, settings=settings)
-    peak = evaluation.peak_deflection_rate_m_per_s(run.result)
-    first = evaluation.stable_substeps("lm", 100.0, damper, 1e-3, 0.01)
-    needed = evaluation.stable_substeps("lm", 100.0, damper, 1e-3, 1.25 * peak)
+    settings = dataclasses.replace(
+        evaluation_settings.EvaluationSettings(), duration_s=5.0, lead_in_s=1.0, fade_in_s=0.5
+    )
+    monkeypatch.setattr(loop_cache, "SUBSTEP_DEFLECTION_RATE_M_PER_S", 0.01)
+    run = full_vehicle_runs.run_evaluation("lm", 100.0, "pdd", seed=1, damper=damper, settings=settings)
+    peak = conditions.peak_deflection_rate_m_per_s(run.result)
+    first = conditions.stable_substeps("lm", 100.0, damper, 1e-3, 0.01)
+    needed = conditions.stable_substeps("lm", 100.0, damper, 1e-3, 1.25 * peak)
     assert first == 1 and needed > first
     assert run.result.metadata["substeps"] == needed
-    fixed = evaluation.run_evaluation(
+    fixed = full_vehicle_runs.run_evaluation(
         "lm", 100.0, "pdd", seed=1, damper=damper, settings=dataclasses.replace(settings, substeps=needed)
     )
     np.testing.assert_array_equal(run.result.states, fixed.result.states)
@@ -47,7 +49,7 @@ def test_a_run_faster_than_its_substeps_allow_is_rerun_with_more(monkeypatch):
 def test_default_substeps_serve_the_paper_conditions_without_rerun():
     """At LM 100 km/h (the liveliest LM condition) the default choice holds: 2 substeps, peak below 0.2 m/s."""
     damper = _damper()
-    settings = dataclasses.replace(evaluation.EvaluationSettings(), duration_s=6.0, lead_in_s=2.0)
-    run = evaluation.run_evaluation("lm", 100.0, "pdd", seed=0, damper=damper, settings=settings)
+    settings = dataclasses.replace(evaluation_settings.EvaluationSettings(), duration_s=6.0, lead_in_s=2.0)
+    run = full_vehicle_runs.run_evaluation("lm", 100.0, "pdd", seed=0, damper=damper, settings=settings)
     assert run.result.metadata["substeps"] == 2
-    assert evaluation.peak_deflection_rate_m_per_s(run.result) < evaluation.SUBSTEP_DEFLECTION_RATE_M_PER_S
+    assert conditions.peak_deflection_rate_m_per_s(run.result) < conditions.SUBSTEP_DEFLECTION_RATE_M_PER_S

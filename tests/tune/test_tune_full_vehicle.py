@@ -10,7 +10,7 @@ import pytest
 
 from efclab.errors import InputError
 from efclab.parallel import SerialExecutor, process_pool
-from efclab.simulate.evaluation import evaluate_indices
+from efclab.simulate.full_vehicle_runs import evaluate_indices
 from efclab.tune.full_vehicle import FullVehicleObjective, full_vehicle_objective
 from efclab.tune.grid import GridSettings, run_grid
 from efclab.tune.optimise import OptimiserSettings, optimise

@@ -11,7 +11,9 @@ c0e is a shear-thinning extension of Eq. 34 (b = ``c0_thinning_s_per_m`` = 1/v_s
 c0): the post-yield viscous force c0e dx/dt saturates towards c0 v_s at high piston velocity, as the 5 mm 3 Hz
 rig tests show (docs/identify.md §3). It depends on the input dx/dt only, so it adds no state or stiffness.
 
-with n = 2 written as z|z| (no |z|^(n-1) at z = 0, whose derivative is NaN in automatic differentiation) and
+with n = 2 written as z|z| (no |z|^(n-1) at z = 0, whose derivative is NaN in automatic differentiation); any
+other exponent n in [1, 4] (``CurrentLaw.n``) as -gamma |u| |z|_e^(n-1) z - xi u |z|_e^n with
+|z|_e = sqrt(z^2 + (1 nm)^2), smooth and AD-safe; and
 A = 1 fixed (A is redundant with alpha, gamma and xi: rescaling z leaves F unchanged; with A = 1, z is a
 displacement in m and alpha a stiffness in N/m). The paper's inertia term m_b d2x/dt2 is left out: the
 simulators do not pass an acceleration, and at the tested accelerations (below 2 m/s^2) any plausible moving
@@ -93,6 +95,13 @@ class HysteresisParameters:
     f_N: Any = 0.0
     kf_per_m: Any = 1.0
     c0_thinning_s_per_m: Any = 0.0
+    n: Any = 2.0
+
+
+# |z| smoothed as sqrt(z^2 + eps^2) for an exponent n other than 2 (AD-safe at z = 0); 1 nm is 1e-5 of the
+# smallest yield displacement the fit allows (30 um).
+EXPONENT_SMOOTHING_M = 1.0e-9
+EXPONENT_RANGE = (1.0, 4.0)
 
 
 def effective_c0(operations: Operations, v: Any, p: HysteresisParameters) -> Any:
@@ -111,10 +120,16 @@ def internal_rate(operations: Operations, z: Any, y: Any, x: Any, v: Any, p: Hys
 
 
 def hysteresis_rates(operations: Operations, z: Any, y: Any, x: Any, v: Any, p: HysteresisParameters) -> tuple:
-    """(dz/dt, dy/dt) of Eq. 34 with n = 2 and A = 1 (z|z| instead of |z|^(n-1) z: AD-safe at z = 0)."""
+    """(dz/dt, dy/dt) of Eq. 34 with A = 1: for n = 2 (a Python number) z|z| instead of |z|^(n-1) z (exact and
+    AD-safe at z = 0); for any other n (or a symbolic one) |z| smoothed by :data:`EXPONENT_SMOOTHING_M`."""
     y_rate = internal_rate(operations, z, y, x, v, p)
     u = v - y_rate
-    z_rate = -p.gamma_per_m2 * operations.fabs(u) * z * operations.fabs(z) - p.xi_per_m2 * u * z * z + A_FIXED * u
+    if isinstance(p.n, int | float) and p.n == 2:
+        z_rate = -p.gamma_per_m2 * operations.fabs(u) * z * operations.fabs(z) - p.xi_per_m2 * u * z * z + A_FIXED * u
+    else:
+        magnitude = operations.sqrt(z * z + EXPONENT_SMOOTHING_M**2)
+        power = magnitude ** (p.n - 1.0)
+        z_rate = -p.gamma_per_m2 * operations.fabs(u) * power * z - p.xi_per_m2 * u * power * magnitude + A_FIXED * u
     return z_rate, y_rate
 
 
@@ -142,7 +157,8 @@ class CurrentLaw:
     """Each hysteresis parameter as a polynomial in current, p(i) = sum_k c_k i^k (coefficients in SI units),
     or, for the parameters named in ``exponential``, as the exponential of one: p(i) = exp(sum_k c_k i^k).
 
-    A tuple of one coefficient is a constant. The current is clipped to 0–1 A before evaluation.
+    A tuple of one coefficient is a constant. The current is clipped to 0–1 A before evaluation. ``n`` is Eq. 34's
+    exponent (a constant in [1, 4]; 2 is simulated exactly as z|z|).
     """
 
     alpha_N_per_m: tuple[float, ...]
@@ -156,8 +172,11 @@ class CurrentLaw:
     kf_per_m: tuple[float, ...] = (1.0,)
     c0_thinning_s_per_m: tuple[float, ...] = (0.0,)
     exponential: tuple[str, ...] = ()
+    n: float = 2.0
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.n, int | float) and EXPONENT_RANGE[0] <= self.n <= EXPONENT_RANGE[1]):
+            raise ValueError(f"CurrentLaw.n must be a number in {EXPONENT_RANGE[0]:g}..{EXPONENT_RANGE[1]:g}")
         names = {name for name, _ in HYSTERESIS_PARAMETERS}
         if not isinstance(self.exponential, tuple) or not set(self.exponential) <= names:
             raise ValueError(f"CurrentLaw.exponential must name parameters among {', '.join(sorted(names))}")
@@ -178,8 +197,10 @@ class CurrentLaw:
         for name in ("k0_N_per_m", "k1_N_per_m", "f_N", "c0_thinning_s_per_m"):
             if np.any(values[name] < 0.0):
                 raise ValueError(f"CurrentLaw.{name} must be non-negative over 0–1 A")
-        if np.any(np.abs(values["xi_per_m2"]) > values["gamma_per_m2"]):
-            raise ValueError("CurrentLaw: |xi| must not exceed gamma (else z grows without bound)")
+        # |z| <= z_y = (A/(gamma + xi))^(1/n) is invariant when gamma > 0 and gamma + xi > 0 (at z = -z_y, u > 0:
+        # dz/dt = 2 A gamma u/(gamma + xi) > 0), so xi/gamma may take any value above -1, 1 and above included.
+        if np.any(values["xi_per_m2"] <= -values["gamma_per_m2"]):
+            raise ValueError("CurrentLaw: xi must exceed -gamma (else z grows without bound)")
 
     def value(self, name: str, current_A: Any, exp: Any = np.exp) -> Any:
         """One parameter at a current (no clipping); ``exp`` is the exponential of the number type."""
@@ -190,7 +211,8 @@ class CurrentLaw:
         """The parameters at a current (numbers or symbols), clipped to 0–1 A."""
         current = operations.clip(current_A, 0.0, MAXIMUM_CURRENT_A)
         exp = np.exp if operations.name == "numpy" else _casadi_exp
-        return HysteresisParameters(**{name: self.value(name, current, exp) for name, _ in HYSTERESIS_PARAMETERS})
+        values = {name: self.value(name, current, exp) for name, _ in HYSTERESIS_PARAMETERS}
+        return HysteresisParameters(**values, n=float(self.n))
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -523,11 +545,11 @@ class MRDamperModel(DamperModel):
         return {
             "hysteresis": {
                 "equation": (
-                    "paper Eq. 34, n = 2 (z|z|), A = 1 fixed, m_b = 0; parameters polynomial in current; "
+                    "paper Eq. 34, A = 1 fixed, m_b = 0; parameters polynomial in current (or exp of one); "
                     "c0 shear-thinning: c0 / sqrt(1 + (c0_thinning * dx/dt)^2)"
                 ),
                 "A": A_FIXED,
-                "n": 2,
+                "n": self.law.n,
                 "current_law": self.law.to_json(),
             },
             "lag": self.lag.to_json(),
@@ -717,8 +739,15 @@ def model_from_json(document: Mapping[str, Any], path: str | os.PathLike[str] = 
     model = _require(document, "model", "", path)
     hysteresis = _require(model, "hysteresis", "model.", path)
     law_json = _require(hysteresis, "current_law", "model.hysteresis.", path)
-    if _require(hysteresis, "A", "model.hysteresis.", path) != A_FIXED or hysteresis.get("n") != 2:
-        raise InputError(f"{path}: model.hysteresis must have A = 1 and n = 2 (the only form efclab simulates)")
+    if _require(hysteresis, "A", "model.hysteresis.", path) != A_FIXED:
+        raise InputError(f"{path}: model.hysteresis must have A = 1 (the only form efclab simulates)")
+    exponent = _require(hysteresis, "n", "model.hysteresis.", path)
+    if (
+        isinstance(exponent, bool)
+        or not isinstance(exponent, int | float)
+        or not (EXPONENT_RANGE[0] <= exponent <= EXPONENT_RANGE[1])
+    ):
+        raise InputError(f"{path}: model.hysteresis.n is {exponent!r}, expected a number in 1..4")
     coefficients: dict[str, Any] = {}
     exponential = []
     for name, _unit in HYSTERESIS_PARAMETERS:
@@ -734,6 +763,7 @@ def model_from_json(document: Mapping[str, Any], path: str | os.PathLike[str] = 
         elif form != "sum_k c_k * (i/A)^k":
             raise InputError(f"{path}: damper file '{where}form' is {form!r}, not a known form")
     coefficients["exponential"] = tuple(exponential)
+    coefficients["n"] = float(exponent)
     lag_json = _require(model, "lag", "model.", path)
     command_json = _require(model, "command", "model.", path)
     table_json = _require(model, "inverse_table", "model.", path)
