@@ -7,7 +7,7 @@ Prints, measured in this one run on one core:
 - its speed-up over the plain NumPy reference implementation of the same closed loop (target >= 50x),
 - the largest difference between the two on the span the reference ran (they are the same model).
 
-The closed loop is the evaluation's (efclab.simulate.evaluation): LM wheel, 80 km/h, the calibrated random track,
+The closed loop is the evaluation's (efclab.simulate.full_vehicle_runs, loop_cache): LM wheel, 80 km/h, the calibrated random track,
 30 Hz Butterworth sensing chain, 1 ms control step, RK4 substeps chosen by the stability rule. The damper is the
 evaluation's default, the identified MR damper (Bouc-Wen, current lag, x5 force scale, inverse model);
 ``--damper FILE`` runs another (``data/damper/ideal_damper.toml``: the ideal variable damper).

@@ -171,7 +171,7 @@ def track_file_text(calibration: TrackCalibration, settings: EvaluationSettings,
         f"({track.amplitude_factor**2:.4f}); the same factor for every condition and strategy"
     )
     lines = [
-        "# The random track of the full-vehicle evaluations (efclab.simulate.evaluation, docs/evaluation.md).",
+        "# The random track of the full-vehicle evaluations (efclab.simulate.full_vehicle_runs, docs/evaluation.md).",
         "# Written by `efclab calibrate-track`; SI units, the unit in every key.",
         "",
         "[meta]",
