@@ -51,7 +51,36 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread: a KeyboardInterrupt, so the same clean-up runs as for Ctrl-C
+    (temporary files removed by :func:`efclab.fileio.atomic_path`, worker processes stopped by the pool)."""
+
+
+def _raise_terminated(signal_number: int, frame: object) -> None:
+    raise Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
+
+    # Unless the caller chose to ignore it: SIGTERM unwinds like Ctrl-C instead of killing the process mid-write.
+    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        status = _main(argv)
+        sys.stdout.flush()  # inside the try: a closed pipe shows here, not in the interpreter's exit
+        return status
+    except BrokenPipeError:
+        # The reader of stdout went away (`efclab modes --json | head`): stop quietly, as other Unix tools do.
+        # Point stdout at /dev/null so that the interpreter's final flush does not fail again.
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     arguments = parser.parse_args(argv)
     logging.basicConfig(
@@ -72,9 +101,33 @@ def main(argv: list[str] | None = None) -> int:
     except EfclabError as error:
         print(f"efclab {arguments.command}: error: {error}", file=sys.stderr)
         return 1
+    except Terminated:
+        print(f"efclab {arguments.command}: terminated", file=sys.stderr)
+        return 128 + 15
     except KeyboardInterrupt:
         print(f"efclab {arguments.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        raise  # handled in main: no message, stdout's reader is gone
+    except OSError as error:
+        # A file the verb reads or writes: read-only or immutable folder, a folder where a file was meant, a disk
+        # that filled up. The verbs check their outputs before the work; this catches what they cannot foresee.
+        print(f"efclab {arguments.command}: error: {_describe_os_error(error)}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(
+            f"efclab {arguments.command}: error: not enough memory for this run (reduce --duration, the seeds "
+            "or the grid)",
+            file=sys.stderr,
+        )
+        return 2
+
+
+def _describe_os_error(error: OSError) -> str:
+    """One line: the file(s) and the system's reason, without the errno."""
+    reason = error.strerror or str(error)
+    names = [name for name in (error.filename, error.filename2) if name is not None]
+    return f"{' -> '.join(str(name) for name in names)}: {reason}" if names else reason
 
 
 if __name__ == "__main__":

@@ -5,6 +5,8 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import math
+import numbers
 import os
 import platform
 import sys
@@ -71,14 +73,158 @@ def write_json_atomic(destination: str | os.PathLike[str], payload: Any) -> None
     write_text_atomic(destination, json.dumps(payload, indent=2, sort_keys=False) + "\n")
 
 
-def read_json_file(path: str | os.PathLike[str], what: str) -> Any:
-    """Parse a JSON file; a missing or malformed file is an InputError naming it (``what``: e.g. "grid result")."""
+# The one float format of every CSV efclab writes: ten significant digits (1e-10 relative, far below any
+# measurement or index tolerance), an empty cell for NaN ("not applicable", docs/results.md).
+CSV_FLOAT_FORMAT = "%.10g"
+
+
+def write_csv_atomic(destination: str | os.PathLike[str], frame: Any, index: bool = False) -> None:
+    """A pandas DataFrame to CSV atomically, in efclab's one float format (NaN as an empty cell)."""
+    with atomic_path(destination) as temporary:
+        frame.to_csv(temporary, index=index, na_rep="", float_format=CSV_FLOAT_FORMAT)
+
+
+def read_text_file(path: str | os.PathLike[str], what: str = "file") -> str:
+    """The text of a UTF-8 file (a leading byte-order mark dropped), or an InputError of one line naming it.
+
+    Refused: a missing file, a folder, an unreadable file, a UTF-16/UTF-32 file, a binary file (NUL bytes) and
+    bytes that are not UTF-8. Every reader of the user's text files (CSV, TOML, JSON) goes through here, so that
+    all of them accept and refuse the same files. ``what`` names the file's role in the messages, e.g. "track file".
+    """
+    path = Path(path)
     try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
+        data = path.read_bytes()
     except FileNotFoundError:
         raise InputError(f"{path}: {what} not found") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a folder, expected a {what}") from None
+    except OSError as error:
+        raise InputError(f"{path}: {what} cannot be read ({error.strerror or error})") from None
+    for mark, encoding in _UNICODE_MARKS:
+        if data.startswith(mark):
+            raise InputError(f"{path}: {what} is {encoding} text; save it as UTF-8")
+    if b"\x00" in data:
+        raise InputError(f"{path}: {what} is a binary file, not text (NUL byte at offset {data.index(0)})")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        raise InputError(
+            f"{path}: {what} is not UTF-8 text (byte 0x{data[error.start]:02x} at offset {error.start})"
+        ) from None
+
+
+# Byte-order marks of the encodings a user's editor may save in (UTF-32 before UTF-16: its mark starts alike).
+_UNICODE_MARKS = (
+    (b"\xff\xfe\x00\x00", "UTF-32"),
+    (b"\x00\x00\xfe\xff", "UTF-32"),
+    (b"\xff\xfe", "UTF-16"),
+    (b"\xfe\xff", "UTF-16"),
+)
+
+
+def read_toml_file(path: str | os.PathLike[str], what: str = "TOML file") -> dict[str, Any]:
+    """Parse a TOML file read by :func:`read_text_file`; a malformed file is an InputError naming it."""
+    import tomllib
+
+    text = read_text_file(path, what)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise InputError(f"{path}: not valid TOML ({error})") from None
+
+
+def read_json_file(path: str | os.PathLike[str], what: str) -> Any:
+    """Parse a JSON file; a missing or malformed file is an InputError naming it (``what``: e.g. "grid result")."""
+    text = read_text_file(path, what)
+    try:
+        return json.loads(text)
     except json.JSONDecodeError as error:
-        raise InputError(f"{path}: not valid JSON ({error})") from None
+        raise InputError(f"{path}: not valid JSON (line {error.lineno}, column {error.colno}): {error.msg}") from None
+    except RecursionError:
+        raise InputError(f"{path}: not valid JSON (nested too deeply)") from None
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float (NaN, inf, also numpy's) replaced by None: JSON has no NaN.
+
+    Callers say in the payload why a value is null (e.g. a fit % of a test whose force does not vary).
+    """
+    if isinstance(value, Mapping):
+        return {key: json_safe(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(item) for item in value]
+    if isinstance(value, bool | str) or value is None:
+        return value
+    if hasattr(value, "tolist"):  # numpy scalars and arrays
+        return json_safe(value.tolist())
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+def json_text(payload: Any, indent: int | None = None) -> str:
+    """Standard JSON of ``payload`` (non-finite numbers as null, see :func:`json_safe`); never NaN or Infinity."""
+    return json.dumps(json_safe(payload), indent=indent, allow_nan=False)
+
+
+def check_output_file(
+    path: str | os.PathLike[str], option: str = "--out", suffixes: tuple[str, ...] | None = None
+) -> Path:
+    """Refuse, before any work, an output file that could not be written; returns it as a Path.
+
+    Refused with an InputError: a path that is a folder, a path under a file, a folder that cannot be written
+    (read-only, immutable or a read-only file system: tried by creating and removing a temporary file there, so
+    it also holds for root) and, when ``suffixes`` are given, another file extension. Missing folders are fine
+    (the writer creates them).
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{option} {path}: is a folder, expected a file name")
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        raise InputError(f"{option} {path}: unsupported file extension {path.suffix!r} (use {', '.join(suffixes)})")
+    _check_writable_folder(path.parent, option, path)
+    return path
+
+
+def check_output_folder(path: str | os.PathLike[str], option: str = "--out") -> Path:
+    """Refuse, before any work, an output folder that is a file, lies under a file or cannot be written."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{option} {path}: exists and is not a folder")
+    _check_writable_folder(path, option, path)
+    return path
+
+
+def plot_suffixes() -> tuple[str, ...]:
+    """The file extensions matplotlib can save a figure as (``.png``, ``.pdf``, ``.svg``, ...)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return tuple(sorted(f".{name}" for name in FigureCanvasBase.get_supported_filetypes()))
+
+
+def check_plot_file(path: str | os.PathLike[str] | None, option: str = "--plot") -> Path | None:
+    """:func:`check_output_file` for a figure: the extension must be one matplotlib writes. None passes."""
+    if path is None:
+        return None
+    return check_output_file(path, option, plot_suffixes())
+
+
+def _check_writable_folder(folder: Path, option: str, target: Path) -> None:
+    existing = folder
+    while not existing.exists():
+        if existing.parent == existing:
+            break
+        existing = existing.parent
+    if existing.exists() and not existing.is_dir():
+        raise InputError(f"{option} {target}: {existing} is a file, not a folder")
+    try:
+        handle, probe = tempfile.mkstemp(prefix=".efclab-write-check.", dir=existing)
+    except OSError as error:
+        raise InputError(f"{option} {target}: cannot write in {existing} ({error.strerror or error})") from None
+    os.close(handle)
+    os.unlink(probe)
 
 
 def sha256_of_file(path: str | os.PathLike[str]) -> str:

@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -336,15 +335,10 @@ class ControllerConfig:
 
     @classmethod
     def read(cls, path: str | os.PathLike[str]) -> ControllerConfig:
+        from efclab.fileio import read_toml_file
+
         path = Path(path)
-        try:
-            with open(path, "rb") as stream:
-                document = tomllib.load(stream)
-        except FileNotFoundError:
-            raise InputError(f"{path}: controller config not found") from None
-        except tomllib.TOMLDecodeError as error:
-            raise InputError(f"{path}: not valid TOML ({error})") from None
-        return cls.from_document(document, str(path))
+        return cls.from_document(read_toml_file(path, "controller config"), str(path))
 
 
 def _check_listed(where: str, name: str, listed: Any, expected: Any) -> None:

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
-from pathlib import Path
+
+# Starts of the Bouc-Wen fit: each is one IPOPT solve of up to --max-seconds-per-start (the shipped fit: 4).
+MAXIMUM_STARTS = 64
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -67,6 +68,38 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     validate.set_defaults(handler=_validate)
 
 
+# Sampling rates the damper model is simulated at without losing the hysteresis (RK4, 4 substeps per sample, the z
+# equation's rate ~2|v|/z_y): measured on 5mm3Hz0A resampled, validate's fit is 88 % at 500 Hz (1 kHz: the shipped
+# rate), 57 % at 200 Hz and the simulation diverges at 125 Hz. Above 20 kHz a 10 s test is 200 000 samples per start.
+SAMPLING_RATE_RANGE_HZ = (500.0, 20_000.0)
+# Below this piston displacement range a sine test holds no hysteresis to fit (the shipped tests: 5 and 10 mm).
+MINIMUM_DISPLACEMENT_RANGE_M = 1.0e-4
+
+
+def check_tests_for_the_model(tests) -> None:
+    """Refuse tests the damper model cannot be fitted to or scored on: a sampling rate outside
+    :data:`SAMPLING_RATE_RANGE_HZ`, a piston that does not move, a force that does not vary (fit % undefined)."""
+    import numpy as np
+
+    from efclab.errors import InputError
+
+    low, high = SAMPLING_RATE_RANGE_HZ
+    for test in tests:
+        rate = 1.0 / test.sample_time_s
+        if not low <= rate <= high:
+            raise InputError(
+                f"{test.source}: column time_s: sampling rate {rate:g} Hz is out of range for the damper model "
+                f"(valid {low:g}-{high:g} Hz)"
+            )
+        if test.constant_current and np.ptp(test.displacement_m) < MINIMUM_DISPLACEMENT_RANGE_M:
+            raise InputError(
+                f"{test.source}: column displacement_m: the piston barely moves (range "
+                f"{np.ptp(test.displacement_m):g} m, need at least {MINIMUM_DISPLACEMENT_RANGE_M:g} m)"
+            )
+        if np.ptp(test.force_N) == 0.0:
+            raise InputError(f"{test.source}: column force_N: the force does not vary (fit % undefined)")
+
+
 def _convert(arguments: argparse.Namespace) -> int:
     from efclab.identify.convert import convert_files
 
@@ -76,25 +109,35 @@ def _convert(arguments: argparse.Namespace) -> int:
 
 
 def _identify(arguments: argparse.Namespace) -> int:
-    from efclab.errors import InputError
+    from efclab.errors import InputError, check_range, check_seed
+    from efclab.fileio import check_output_file, check_output_folder
     from efclab.identify.hysteresis_fit import HysteresisFitSettings
+    from efclab.identify.measurements import read_test_csv
     from efclab.identify.pipeline import IdentificationSettings, identify_damper
 
-    if arguments.starts < 1:
-        raise InputError(f"--starts must be at least 1, got {arguments.starts}")
+    check_range(arguments.starts, "--starts", 1, MAXIMUM_STARTS)
+    check_seed(arguments.seed)
     if not (math.isfinite(arguments.warm_up_s) and arguments.warm_up_s >= 0):
         raise InputError("--warm-up-s must be >= 0")
     if not (math.isfinite(arguments.fit_duration_s) and arguments.fit_duration_s >= 0):
         raise InputError("--fit-duration-s must be >= 0")
     if not (math.isfinite(arguments.force_scale) and arguments.force_scale > 0):
         raise InputError("--force-scale must be positive")
-    if not (math.isfinite(arguments.max_seconds_per_start) and arguments.max_seconds_per_start > 0):
-        raise InputError("--max-seconds-per-start must be positive")
+    check_range(arguments.max_seconds_per_start, "--max-seconds-per-start", 0.0, 86_400.0, "s", low_open=True)
     if arguments.sweeps == [] and (arguments.step or arguments.validate):
         raise InputError("identify: --step/--validate given without SWEEP.csv files to fit")
-    output = Path(arguments.out)
-    if output.suffix != ".json":
-        raise InputError(f"{output}: the damper file must end in .json")
+    # Outputs first: a fit of minutes must not end in an unwritable --out or --plots.
+    output = check_output_file(arguments.out, "--out", (".json",))
+    if arguments.plots:
+        check_output_folder(arguments.plots, "--plots")
+    sweeps = [read_test_csv(path) for path in arguments.sweeps]
+    check_tests_for_the_model([*sweeps, *(read_test_csv(path) for path in [*arguments.validate, *arguments.step])])
+    currents = {round(test.mean_current_A, 6) for test in sweeps if test.constant_current}
+    if sweeps and len(currents) < 2:
+        raise InputError(
+            f"identify: the sine tests are all at {', '.join(f'{c:g} A' for c in currents) or 'a varying current'}; "
+            "the current law and the inverse table need sine tests at two currents at least"
+        )
     settings = IdentificationSettings(
         hysteresis=HysteresisFitSettings(
             starts=arguments.starts,
@@ -123,15 +166,17 @@ def _identify(arguments: argparse.Namespace) -> int:
 
 
 def _validate(arguments: argparse.Namespace) -> int:
+    from efclab.fileio import json_text
     from efclab.identify.measurements import read_test_csv
     from efclab.identify.validate import validate_damper, validation_json
     from efclab.models.damper.mr_damper import load_damper_file
 
     model = load_damper_file(arguments.damper)
     tests = [read_test_csv(path) for path in arguments.tests]
+    check_tests_for_the_model(tests)
     figures = validate_damper(model, tests)
     if arguments.json:
-        print(json.dumps(validation_json(figures), indent=2))
+        print(json_text(validation_json(figures), indent=2))
         return 0
     for figure in figures:
         current = "step" if math.isnan(figure.current_A) else f"{figure.current_A:g} A"

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from efclab.errors import InputError
-from efclab.fileio import atomic_path
+from efclab.fileio import atomic_path, read_text_file
 
 TIME = "time_s"
 DISPLACEMENT = "displacement_m"
@@ -133,13 +133,7 @@ def read_test_csv(path: str | os.PathLike[str]) -> DamperTest:
         outside 0–1 A, or a value implausible for its unit. The message names file, row and column.
     """
     path = Path(path)
-    try:
-        with open(path, newline="", encoding="utf-8") as stream:
-            lines = stream.read().splitlines()
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(f"{path}: cannot be read ({error})") from None
+    lines = read_text_file(path).splitlines()  # one reader for every CSV: BOM, UTF-16, binary, folders
 
     metadata: dict[str, str] = {}
     header_row = 0

@@ -6,12 +6,14 @@ Every defect of the file is an InputError of one line naming the file and, where
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from efclab.errors import InputError
+from efclab.fileio import read_text_file
 
 TIME_COLUMN = "time_s"
 # Largest relative deviation of one time step from the median step still counted as uniform sampling
@@ -72,14 +74,15 @@ def read_acceleration_csv(path: str | Path, column: str | None = None) -> Accele
     import pandas as pd
 
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: file not found")
-    if not path.read_bytes().strip():
+    text = read_text_file(path)  # one reader for every CSV: BOM, UTF-16, binary, folders
+    if not text.strip():
         raise InputError(f"{path}: file is empty")
     try:
         # Blank lines are kept (as missing values) so that row numbers match the file's lines.
-        table = pd.read_csv(path, skipinitialspace=True, skip_blank_lines=False, dtype=str, keep_default_na=False)
-    except (pd.errors.ParserError, UnicodeDecodeError) as error:
+        table = pd.read_csv(
+            io.StringIO(text), skipinitialspace=True, skip_blank_lines=False, dtype=str, keep_default_na=False
+        )
+    except (pd.errors.ParserError, pd.errors.EmptyDataError) as error:
         message = " ".join(str(error).split())
         raise InputError(f"{path}: not a readable CSV file ({message})") from None
     table.columns = [str(name).strip() for name in table.columns]

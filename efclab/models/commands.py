@@ -7,7 +7,12 @@ import json
 import math
 import sys
 
-from efclab.errors import InputError
+from efclab.errors import check_range
+
+# The linear critical-speed search ends at 400 km/h. Damping beyond 100 times the hard MR setting (about 1e5 N*s/m)
+# makes the secondary suspension rigid: the eigenproblem loses the modes the labels need.
+MAXIMUM_SPEED_KM_PER_H = 400.0
+MAXIMUM_DAMPING_NS_PER_M = 1.0e7
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -35,10 +40,9 @@ def run_modes(arguments: argparse.Namespace) -> int:
     from efclab.models.vehicle.full_vehicle import build_full_vehicle, default_parameters, read_full_vehicle_parameters
     from efclab.models.vehicle.modal import critical_speed_m_per_s, vehicle_modes
 
-    if not (math.isfinite(arguments.speed) and arguments.speed > 0):
-        raise InputError(f"--speed must be a positive speed in km/h, got {arguments.speed:g}")
-    if arguments.damping is not None and not (math.isfinite(arguments.damping) and arguments.damping >= 0):
-        raise InputError(f"--damping must be >= 0 N*s/m, got {arguments.damping:g}")
+    check_range(arguments.speed, "--speed", 0.0, MAXIMUM_SPEED_KM_PER_H, "km/h", low_open=True)
+    if arguments.damping is not None:
+        check_range(arguments.damping, "--damping", 0.0, MAXIMUM_DAMPING_NS_PER_M, "N*s/m")
     parameters = read_full_vehicle_parameters(arguments.parameters) if arguments.parameters else default_parameters()
     vehicle = build_full_vehicle(parameters, arguments.profile, arguments.speed / 3.6)
     damping = (

@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
 from efclab.errors import InputError
+from efclab.fileio import read_toml_file
 
 SettingsType = TypeVar("SettingsType")
 
@@ -38,17 +38,18 @@ class ParameterFile:
             raise InputError(f"{self.path}: section [{name}] missing")
         return dict(self.values[name])
 
+    def number(self, section: str, key: str) -> float:
+        """The value of ``[section] key`` as a float; a string, boolean or table there is an InputError."""
+        value = self.section(section).get(key)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(f"{self.path}: [{section}] {key} = {value!r} is not a number")
+        return float(value)
+
 
 def read_parameter_file(path: str | Path) -> ParameterFile:
     """Read a parameter TOML file; tables named ``meta`` hold free-form metadata."""
     path = Path(path)
-    try:
-        with open(path, "rb") as stream:
-            document = tomllib.load(stream)
-    except FileNotFoundError:
-        raise InputError(f"{path}: parameter file not found") from None
-    except tomllib.TOMLDecodeError as error:
-        raise InputError(f"{path}: not valid TOML ({error})") from None
+    document = read_toml_file(path, "parameter file")
     values: dict[str, dict[str, Any]] = {}
     sources: dict[str, dict[str, str]] = {}
     metadata = document.pop("meta", {})

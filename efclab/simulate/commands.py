@@ -110,10 +110,13 @@ def _models(arguments: argparse.Namespace):
     return parameters, damper, [vehicle_path, damper_path]
 
 
-def _check_outputs(*paths: str | None) -> None:
-    for path in paths:
-        if path is not None and Path(path).is_dir():
-            raise InputError(f"{path}: is a folder, expected a file name")
+def _check_outputs(out: str, plot: str | None) -> None:
+    """Before any work: the table and the figure can be written (and the figure's extension is one matplotlib
+    draws), so that a bad --plot never leaves a table without its manifest."""
+    from efclab.fileio import check_output_file, check_plot_file
+
+    check_output_file(out, "--out")
+    check_plot_file(plot, "--plot")
 
 
 def run_sweep_command(arguments: argparse.Namespace) -> int:

@@ -22,25 +22,26 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
-from efclab.errors import InputError
+from efclab.errors import InputError, check_range, check_seed
+from efclab.fileio import check_output_file, check_output_folder
 from efclab.layout import COMPARE_FOLDER
 from efclab.progress import progress_bar
 
 
-def _positive(value: float, option: str) -> float:
-    if not (math.isfinite(value) and value > 0):
-        raise InputError(f"{option} must be a positive number, got {value}")
-    return value
-
-
 def _seed(value: int) -> int:
-    if value < 0:
-        raise InputError(f"--seed must be a non-negative integer, got {value}")
-    return value
+    return check_seed(value)
+
+
+# Upper bounds of the size-like options: what finishes on a workstation. A simulated second of one strategy holds
+# about 1.5 MB at its peak (measured: 170 MB at 10 s, 300 MB at 100 s), so 600 s stays under 1 GB; the paper's
+# runs are 20 s. The delay study of the paper ends at 100 ms. A seed of the table is 28 simulations.
+MAXIMUM_DURATION_S = 600.0
+MAXIMUM_DELAY_MS = 100.0
+MAXIMUM_TABLE_SEEDS = 100
+MAXIMUM_CALIBRATION_SEEDS = 100
 
 
 def _add_common(parser: argparse.ArgumentParser) -> None:
@@ -104,9 +105,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _settings(arguments: argparse.Namespace, duration_s: float | None = None, **changes):
     from efclab.simulate.evaluation_settings import read_track_settings, settings_for
 
-    delay_ms = getattr(arguments, "delay_ms", 0.0)
-    if not (math.isfinite(delay_ms) and delay_ms >= 0):
-        raise InputError(f"--delay-ms must be a number >= 0, got {delay_ms}")
+    delay_ms = check_range(getattr(arguments, "delay_ms", 0.0), "--delay-ms", 0.0, MAXIMUM_DELAY_MS, "ms")
     if delay_ms:
         changes["delay_s"] = delay_ms * 1e-3
     if getattr(arguments, "noise", False):
@@ -161,7 +160,7 @@ def run_evaluate_command(arguments: argparse.Namespace) -> int:
 
     names = parse_strategies(arguments.strategies)
     check_condition(arguments.profile, arguments.speed)
-    _positive(arguments.duration, "--duration")
+    check_range(arguments.duration, "--duration", 0.0, MAXIMUM_DURATION_S, "s", low_open=True)
     seed = _seed(arguments.seed)
     settings = _settings(arguments, arguments.duration)
     damper = load_damper(arguments.damper)
@@ -221,12 +220,10 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
         raise InputError(f"--skip: unknown part(s) {', '.join(sorted(unknown))} (ramp, delay)")
     seed = _seed(arguments.seed)
     out = Path(arguments.out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: exists and is not a folder")
+    check_output_folder(out / "compare", "--out")
     base = _settings(arguments)
     settings = (CompareSettings.quick if arguments.quick else CompareSettings.paper)(seed, names, base)
-    if arguments.table_seeds < 0:
-        raise InputError(f"--table-seeds must be >= 0, got {arguments.table_seeds}")
+    check_range(arguments.table_seeds, "--table-seeds", 0, MAXIMUM_TABLE_SEEDS)
     settings = dataclasses.replace(
         settings,
         ramp=None if "ramp" in skip else settings.ramp,
@@ -268,12 +265,10 @@ def run_calibrate_command(arguments: argparse.Namespace) -> int:
     from efclab.simulate.damper_choice import load_damper
     from efclab.simulate.track_calibration import calibrate_track, track_file_text
 
-    _positive(arguments.target, "--target")
-    if arguments.seeds < 1:
-        raise InputError(f"--seeds must be at least 1, got {arguments.seeds}")
-    out = Path(arguments.out)
-    if out.is_dir():
-        raise InputError(f"{out}: is a folder, expected a file name")
+    # Sperling's scale ends near 5 ("dangerous"); the paper's soft LM 80 km/h value is 2.29
+    check_range(arguments.target, "--target", 0.0, 5.0, low_open=True)
+    check_range(arguments.seeds, "--seeds", 1, MAXIMUM_CALIBRATION_SEEDS)
+    out = check_output_file(arguments.out, "--out")
     settings = _settings(arguments)
     load_damper(arguments.damper)  # checks the file before the runs
     # the file, not the model: the calibration records the damper file and its sha256

@@ -16,7 +16,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from efclab.errors import EfclabError, InputError
+from efclab.errors import EfclabError, InputError, check_range, check_seed
+from efclab.fileio import check_output_file
 
 PROFILE_CHOICES = ("lm", "worn", "both")
 OBJECTIVE_CHOICES = ("full-vehicle", "synthetic")
@@ -36,27 +37,13 @@ def _check_damper_file(path: str | None) -> Path | None:
     """
     if path is None:
         return None
-    damper = Path(path)
-    try:
-        text = damper.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{damper}: damper file not found") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(f"{damper}: damper file not readable ({error})") from None
-    if damper.suffix == ".toml":
-        import tomllib
+    from efclab.fileio import read_json_file, read_toml_file
 
-        try:
-            tomllib.loads(text)
-        except tomllib.TOMLDecodeError as error:
-            raise InputError(f"{damper}: damper file is not valid TOML ({error})") from None
+    damper = Path(path)
+    if damper.suffix == ".toml":
+        read_toml_file(damper, "damper file")
     else:
-        try:
-            json.loads(text)
-        except json.JSONDecodeError as error:
-            raise InputError(
-                f"{damper}: damper file is not valid JSON (line {error.lineno}, column {error.colno})"
-            ) from None
+        read_json_file(damper, "damper file")
     return damper
 
 
@@ -138,14 +125,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     grid.set_defaults(handler=run_grid_study)
 
 
+# Upper bounds of the size-like options: what finishes (each evaluation is two to four simulations of --duration;
+# a simulated second of one strategy holds about 1.5 MB at its peak). A --budget of 10000 full-vehicle evaluations
+# is about a day of CPU; the paper's grid with --refinement 4 is 2337 points.
+MAXIMUM_WORKERS = 64
+MAXIMUM_DURATION_S = 600.0
+MAXIMUM_BUDGET = 10_000
+MAXIMUM_STARTS = 100
+MAXIMUM_RECHECK_SEEDS = 100
+MAXIMUM_REFINEMENT = 4
+
+
 def _check_common(arguments: argparse.Namespace) -> Path | None:
     profiles_of(arguments.profile)
-    if arguments.workers is not None and arguments.workers < 1:
-        raise InputError(f"--workers must be at least 1, got {arguments.workers}")
-    if arguments.seed < 0:
-        raise InputError(f"--seed must be non-negative, got {arguments.seed}")
-    if not arguments.duration > 0:
-        raise InputError(f"--duration must be positive, got {arguments.duration}")
+    if arguments.workers is not None:
+        check_range(arguments.workers, "--workers", 1, MAXIMUM_WORKERS)
+    check_seed(arguments.seed)
+    check_range(arguments.duration, "--duration", 0.0, MAXIMUM_DURATION_S, "s", low_open=True)
     return _check_damper_file(arguments.damper)
 
 
@@ -158,15 +154,13 @@ def run_tune(arguments: argparse.Namespace) -> int:
     from efclab.tune.space import SearchSpace
 
     damper = _check_common(arguments)
-    if arguments.budget < 1:
-        raise InputError(f"--budget must be at least 1, got {arguments.budget}")
-    if arguments.starts is not None and arguments.starts < 1:
-        raise InputError(f"--starts must be at least 1, got {arguments.starts}")
-    if arguments.recheck_seeds < 0:
-        raise InputError(f"--recheck-seeds must be non-negative, got {arguments.recheck_seeds}")
-    out = Path(arguments.out)
-    if out.suffix != ".toml":
-        raise InputError(f"--out {out}: the controller config must be a .toml file")
+    check_range(arguments.budget, "--budget", 1, MAXIMUM_BUDGET)
+    if arguments.starts is not None:
+        check_range(arguments.starts, "--starts", 1, MAXIMUM_STARTS)
+    check_range(arguments.recheck_seeds, "--recheck-seeds", 0, MAXIMUM_RECHECK_SEEDS)
+    out = check_output_file(arguments.out, "--out", (".toml",))
+    for beside in ("tune.json", "evaluations.csv", "tune.manifest.json"):
+        check_output_file(out.parent / beside, "--out")
     try:
         space = SearchSpace()
         if arguments.fix_beta is not None:
@@ -220,11 +214,10 @@ def run_grid_study(arguments: argparse.Namespace) -> int:
     from efclab.tune.objective import prepared
 
     damper = _check_common(arguments)
-    if arguments.refinement < 1:
-        raise InputError(f"--refinement must be at least 1, got {arguments.refinement}")
-    out = Path(arguments.out)
-    if out.suffix != ".csv":
-        raise InputError(f"--out {out}: the grid log must be a .csv file")
+    check_range(arguments.refinement, "--refinement", 1, MAXIMUM_REFINEMENT)
+    out = check_output_file(arguments.out, "--out", (".csv",))
+    for beside in (out.with_suffix(".json"), out.with_suffix(".manifest.json")):
+        check_output_file(beside, "--out")
     settings = GridSettings.paper(refinement=arguments.refinement)
     objective = build_objective(arguments.objective, arguments.profile, damper, arguments.seed, arguments.duration)
     total = settings.shape[0] * settings.shape[1]

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -50,7 +49,7 @@ import numpy as np
 
 from efclab.backend import CASADI, NUMPY, Operations
 from efclab.errors import EfclabError, InputError
-from efclab.fileio import data_file
+from efclab.fileio import data_file, read_json_file
 from efclab.models.damper.base import DamperModel, Demand, Measurement
 
 DAMPER_FILE_FORMAT = "efclab-mr-damper"
@@ -819,17 +818,7 @@ def load_damper_file(path: str | os.PathLike[str]) -> MRDamperModel:
         Missing file, invalid JSON, or a schema problem (one line naming the file and the key).
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{path}: damper file not found") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(f"{path}: damper file cannot be read ({error})") from None
-    try:
-        document = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise InputError(f"{path}: not valid JSON (line {error.lineno}, column {error.colno})") from None
-    return model_from_json(document, path)
+    return model_from_json(read_json_file(path, "damper file"), path)
 
 
 def default_damper_file() -> Path:

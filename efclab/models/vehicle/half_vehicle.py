@@ -98,9 +98,9 @@ def load_half_vehicle_parameters(path: str | Path | None = None) -> HalfVehicleP
     """
     parameter_file = read_parameter_file(path if path is not None else default_parameter_path())
     flat = {
-        f"{section}_{key}": float(value)
+        f"{section}_{key}": parameter_file.number(section, key)
         for section, entries in parameter_file.values.items()
-        for key, value in entries.items()
+        for key in entries
     }
     return build_settings(HalfVehicleParameters, flat, str(parameter_file.path))
 
