@@ -8,7 +8,7 @@ never stops the search. Any other exception is a defect and propagates.
 
 Log CSV columns (one row per evaluation, in evaluation order; indices are dimensionless ratios to soft)::
 
-    evaluation, batch, start, c_sky_Ns_per_m, alpha, beta, status, L_tos, W_tos, J_tos, D_tos,
+    evaluation, batch, start, c_sky_Ns_per_m, alpha, beta, k_sc_N_per_m, status, L_tos, W_tos, J_tos, D_tos,
     L_tos_<profile>, W_tos_<profile>, J_tos_<profile>, D_tos_<profile> (for each profile), wall_time_s, message
 """
 
@@ -197,6 +197,10 @@ class EvaluationLog:
             raise InputError(f"{path}: empty evaluation log")
         header = rows[0]
         fixed = ["evaluation", "batch", "start", *PARAMETER_NAMES, "status", *INDEX_NAMES]
+        # Logs written before k_sc was a parameter lack its column: the point then has the paper's k_sc = k_s.
+        earlier = [name for name in fixed if name != "k_sc_N_per_m"]
+        if header[: len(earlier)] == earlier:
+            fixed = earlier
         if header[: len(fixed)] != fixed or header[-2:] != ["wall_time_s", "message"]:
             raise InputError(f"{path}: row 1: not an efclab evaluation log header")
         profile_columns = header[len(fixed) : -2]
@@ -213,7 +217,7 @@ class EvaluationLog:
 
     @staticmethod
     def _record_from_row(row: dict[str, str], profiles: Sequence[str]) -> EvaluationRecord:
-        point = ParameterPoint(*(float(row[name]) for name in PARAMETER_NAMES))
+        point = ParameterPoint(**{name: float(row[name]) for name in PARAMETER_NAMES if name in row})
         result = None
         if row["status"] == STATUS_OK:
             profile_results = tuple(
@@ -287,11 +291,13 @@ class Evaluator:
             record = EvaluationRecord(len(self.log), batch, start, point, status, result, wall_time_s, message)
             if not record.ok:
                 logger.warning(
-                    "evaluation %d at c_sky = %.6g N*s/m, alpha = %.4g, beta = %.4g %s (counted as L_tos = +inf): %s",
+                    "evaluation %d at c_sky = %.6g N*s/m, alpha = %.4g, beta = %.4g s/m, k_sc = %.4g N/m %s "
+                    "(counted as L_tos = +inf): %s",
                     record.evaluation,
                     point.c_sky_Ns_per_m,
                     point.alpha,
                     point.beta,
+                    point.k_sc_N_per_m,
                     status,
                     message,
                 )

@@ -47,7 +47,7 @@ from efclab.fileio import package_versions, read_json_file, write_json_atomic
 from efclab.parallel import SerialExecutor
 from efclab.tune.evaluation import EvaluationLog, EvaluationRecord, Evaluator
 from efclab.tune.objective import Objective
-from efclab.tune.space import ParameterPoint, SearchSpace
+from efclab.tune.space import PARAMETER_NAMES, ParameterPoint, SearchSpace
 
 logger = logging.getLogger(__name__)
 
@@ -104,6 +104,10 @@ class OptimiserSettings:
         starts = DEFAULT_STARTS[self.method] if self.starts is None else self.starts
         if not isinstance(starts, int) or starts < 1:
             raise ValueError(f"the number of starts must be an integer >= 1, got {starts!r}")
+        if self.space.dimension < 1:
+            raise ValueError("the search space fixes every parameter: nothing to search")
+        if self.method == "cma" and self.space.dimension < 2:
+            raise ValueError("CMA-ES needs at least two free parameters; use nelder-mead or direct")
         if self.method == "direct" and starts != 1:
             raise ValueError("DIRECT-L is deterministic and ignores start points: use starts = 1")
         object.__setattr__(self, "starts", starts)
@@ -138,7 +142,7 @@ class OptimiserSettings:
         values = dict(mapping)
         space = values.pop("space", None)
         if space is not None:
-            values["space"] = SearchSpace(**{key: tuple(value) for key, value in space.items()})
+            values["space"] = SearchSpace.from_dict(space)
         return cls(**values)
 
 
@@ -147,7 +151,7 @@ class StartTask:
     """One start: its index, its point in normalised coordinates and the seed of its own generator."""
 
     index: int
-    unit_start: tuple[float, float, float]
+    unit_start: tuple[float, ...]
     seed: int
 
 
@@ -159,10 +163,10 @@ def draw_start_tasks(settings: OptimiserSettings) -> tuple[StartTask, ...]:
     count = int(settings.starts)  # type: ignore[arg-type]
     # A Sobol design keeps its balance only in powers of two: draw 2^m points and keep the first ones.
     exponent = max(0, math.ceil(math.log2(count)))
-    design = qmc.Sobol(d=3, scramble=True, rng=generator).random_base2(exponent)[:count]
+    design = qmc.Sobol(d=settings.space.dimension, scramble=True, rng=generator).random_base2(exponent)[:count]
     seeds = generator.integers(0, 2**62, size=count)
     return tuple(
-        StartTask(index, (float(row[0]), float(row[1]), float(row[2])), int(seed))
+        StartTask(index, tuple(float(value) for value in row), int(seed))
         for index, (row, seed) in enumerate(zip(design, seeds, strict=True))
     )
 
@@ -183,7 +187,7 @@ class _StartRun(ABC):
 
     @abstractmethod
     def ask(self) -> np.ndarray | None:
-        """The next points (k x 3, normalised) this start wants evaluated, or None when it has finished."""
+        """The next points (k x d, normalised) this start wants evaluated, or None when it has finished."""
 
     @abstractmethod
     def tell(self, values: np.ndarray) -> None:
@@ -201,7 +205,7 @@ class _CmaStart(_StartRun):
 
     def __init__(self, task: StartTask, settings: OptimiserSettings):
         super().__init__(task, settings)
-        self.population = 4 + int(3 * math.log(3))  # pycma's default for 3 dimensions
+        self.population = 4 + int(3 * math.log(settings.space.dimension))  # pycma's default
         self._pending: list[np.ndarray] = []
         self._begin(np.array(task.unit_start))
 
@@ -233,7 +237,7 @@ class _CmaStart(_StartRun):
                 self.stop_reason = STOP_TOLERANCE
                 return None
             self.population *= 2
-            self._begin(self.generator.random(3))
+            self._begin(self.generator.random(self.settings.space.dimension))
         self._pending = self.strategy.ask()
         return np.array(self._pending, dtype=float)
 
@@ -268,7 +272,7 @@ class _ThreadedStart(_StartRun):
         self._requests.put(("done", reason))
 
     def _evaluate_batch(self, points: np.ndarray) -> np.ndarray:
-        self._requests.put(("ask", np.asarray(points, dtype=float).reshape(-1, 3)))
+        self._requests.put(("ask", np.asarray(points, dtype=float).reshape(-1, self.settings.space.dimension)))
         reply = self._replies.get()
         if reply is None:
             raise _Stop
@@ -300,10 +304,11 @@ def _nelder_mead_target(run: _ThreadedStart, evaluate_batch: Callable[[np.ndarra
     from scipy.optimize import Bounds, minimize
 
     settings = run.settings
+    dimension = settings.space.dimension
     start = np.array(run.task.unit_start)
     while True:
         simplex = [start.copy()]
-        for axis in range(3):
+        for axis in range(dimension):
             vertex = start.copy()
             # step inwards so that every vertex stays inside the cube
             inwards = 1.0 if start[axis] + settings.simplex_size <= 1.0 else -1.0
@@ -313,7 +318,7 @@ def _nelder_mead_target(run: _ThreadedStart, evaluate_batch: Callable[[np.ndarra
             lambda x: float(evaluate_batch(x[np.newaxis, :])[0]),
             start,
             method="Nelder-Mead",
-            bounds=Bounds(np.zeros(3), np.ones(3)),
+            bounds=Bounds(np.zeros(dimension), np.ones(dimension)),
             options={
                 "initial_simplex": np.array(simplex),
                 "xatol": settings.x_tolerance,
@@ -325,13 +330,14 @@ def _nelder_mead_target(run: _ThreadedStart, evaluate_batch: Callable[[np.ndarra
         run.run_stop_reasons.append(STOP_TOLERANCE if result.success else str(result.message))
         if len(run.run_stop_reasons) > settings.max_restarts:
             return STOP_TOLERANCE
-        start = run.generator.random(3)
+        start = run.generator.random(dimension)
 
 
 def _differential_evolution_target(run: _ThreadedStart, evaluate_batch: Callable[[np.ndarray], np.ndarray]) -> str:
     from scipy.optimize import differential_evolution
 
     settings = run.settings
+    dimension = settings.space.dimension
     start = np.array(run.task.unit_start)
 
     def population_map(_function: Any, points: Any) -> list[float]:
@@ -341,7 +347,7 @@ def _differential_evolution_target(run: _ThreadedStart, evaluate_batch: Callable
     while True:
         result = differential_evolution(
             _never_called,
-            bounds=[(0.0, 1.0)] * 3,
+            bounds=[(0.0, 1.0)] * dimension,
             x0=start,
             popsize=settings.population_factor,
             rng=run.generator,
@@ -355,7 +361,7 @@ def _differential_evolution_target(run: _ThreadedStart, evaluate_batch: Callable
         run.run_stop_reasons.append(STOP_TOLERANCE if result.success else str(result.message))
         if len(run.run_stop_reasons) > settings.max_restarts:
             return STOP_TOLERANCE
-        start = run.generator.random(3)
+        start = run.generator.random(dimension)
 
 
 def _never_called(_x: np.ndarray) -> float:  # pragma: no cover - DE's map is replaced by population_map
@@ -367,7 +373,7 @@ def _direct_target(run: _ThreadedStart, evaluate_batch: Callable[[np.ndarray], n
 
     result = direct(
         lambda x: float(evaluate_batch(np.asarray(x)[np.newaxis, :])[0]),
-        Bounds(np.zeros(3), np.ones(3)),
+        Bounds(np.zeros(run.settings.space.dimension), np.ones(run.settings.space.dimension)),
         # DIRECT allocates its work arrays by maxfun, and overshoots it a little: the driver cuts at the budget.
         maxfun=run.settings.budget,
         maxiter=10**4,
@@ -421,7 +427,9 @@ class StartResult:
     @classmethod
     def from_dict(cls, mapping: dict[str, Any]) -> StartResult:
         best = mapping["best"]
-        best_point = None if best is None else ParameterPoint(best["c_sky_Ns_per_m"], best["alpha"], best["beta"])
+        best_point = (
+            None if best is None else ParameterPoint(**{name: best[name] for name in PARAMETER_NAMES if name in best})
+        )
         best_indices = None if best is None else {name: best[name] for name in ("L_tos", "W_tos", "J_tos", "D_tos")}
         return cls(
             index=mapping["index"],
@@ -473,10 +481,23 @@ class TuningResult:
             return None
         return {**record.point.as_dict(), **record.result.indices.as_dict()}
 
+    def on_bound(self) -> dict[str, str]:
+        """{parameter: "lower" | "upper"} for each free parameter whose best value lies on a bound of the space.
+
+        An optimum on a bound is an artefact of the box (or, for beta = 0, the pure isolation branch): widen the
+        bound or read the result as "at least/at most".
+        """
+        point = self.best_point
+        return {} if point is None else self.settings.space.on_bound(point)
+
     def summary(self) -> dict[str, Any]:
         """The JSON the ``tune`` verb prints: best, number of evaluations, per-start results, stop reason."""
+        on_bound = self.on_bound()
         return {
             "best": self.best_summary(),
+            "on_bound": sorted(on_bound),
+            "on_bound_side": on_bound,
+            "free_parameters": list(self.settings.space.free),
             "evaluations": self.evaluations,
             "failed_evaluations": len(self.log.failures()),
             "stop_reason": self.stop_reason,
@@ -673,4 +694,6 @@ def optimise(
     )
     best = result.best_summary()
     logger.info("search stopped (%s) after %d evaluations; best %s", stop_reason, len(log), best)
+    if result.on_bound():
+        logger.warning("the best point lies on a bound of the search space: %s", result.on_bound())
     return result

@@ -69,7 +69,7 @@ class SyntheticObjective:
     fail_above_c_sky_Ns_per_m : raise :class:`EvaluationFailedError` above this gain (emulates divergence)
     cost_s : CPU time to burn per evaluation, s (emulates a simulation, for executor benchmarks)
     seed : the "irregularity" seed: 0 keeps the ripple in phase with the optimum, others shift it
-    space : the search space whose normalised coordinates shape the bowls
+    space : the search space whose normalised coordinates shape the bowls (default: the paper's box, beta linear)
     """
 
     profiles: tuple[str, ...] = ("lm",)
@@ -80,7 +80,7 @@ class SyntheticObjective:
     fail_above_c_sky_Ns_per_m: float | None = None
     cost_s: float = 0.0
     seed: int = 0
-    space: SearchSpace = field(default_factory=SearchSpace)
+    space: SearchSpace = field(default_factory=SearchSpace.paper)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "profiles", tuple(self.profiles))

@@ -39,7 +39,16 @@ def test_tune_writes_config_result_and_log_and_prints_json(tmp_path, capsys):
     )
     assert status == 0
     summary = json.loads(capsys.readouterr().out)
-    assert set(summary["best"]) == {"c_sky_Ns_per_m", "alpha", "beta", "L_tos", "W_tos", "J_tos", "D_tos"}
+    assert set(summary["best"]) == {
+        "c_sky_Ns_per_m",
+        "alpha",
+        "beta",
+        "k_sc_N_per_m",
+        "L_tos",
+        "W_tos",
+        "J_tos",
+        "D_tos",
+    }
     assert summary["evaluations"] == 24 and len(summary["starts"]) == 2
     result = TuningResult.load(tmp_path / "run" / "tune.json")
     assert result.best_summary() == summary["best"]

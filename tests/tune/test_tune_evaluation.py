@@ -85,7 +85,7 @@ def test_log_csv_round_trip_is_exact(tmp_path):
     assert loaded.same_outcome(evaluator.log)
     assert [r.wall_time_s for r in loaded] == [r.wall_time_s for r in evaluator.log]
     header = path.read_text().splitlines()[0].split(",")
-    assert header[:7] == ["evaluation", "batch", "start", "c_sky_Ns_per_m", "alpha", "beta", "status"]
+    assert header[:8] == ["evaluation", "batch", "start", "c_sky_Ns_per_m", "alpha", "beta", "k_sc_N_per_m", "status"]
     assert "L_tos_worn" in header
 
 
