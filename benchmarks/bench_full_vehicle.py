@@ -1,20 +1,22 @@
-"""Benchmark: one 20 s closed-loop full-vehicle simulation with EFC on both bogies (paper HIL settings).
+"""Benchmark: the full-vehicle closed loop, RK4 against the exponential integrator, speed and accuracy in one run.
 
-Prints, measured in this one run on one core:
+Prints, measured in this one run on one core (CPU time of the process beside wall time, and the machine load):
 
-- the real-time factor of the compiled simulator (simulated time / wall time, and / CPU time of the process, which
-  a shared machine does not inflate; target >= 200x),
-- its speed-up over the plain NumPy reference implementation of the same closed loop (target >= 50x),
-- the largest difference between the two on the span the reference ran (they are the same model).
+- the real-time factor of one 20 s EFC run on both bogies (paper HIL settings) with today's RK4 loop (the
+  substeps of the evaluation's rule) and with the exponential integrator (the vehicle exact over the step, the MR
+  damper's states by RK4 substeps; efclab.simulate.exponential), their ratio, and the target (>= 1000x real time
+  per core);
+- the RK4 loop against the plain NumPy reference of the same closed loop (2 s of it, scaled: the same model);
+- accuracy: every index (Sperling, jerk, deflection, track shift force) of the four paper conditions x seven
+  strategies with each integrator against a 12-substep RK4 reference, the largest relative difference per index
+  and integrator, the switching strategies ADD and SH-ADD stated apart (their switching instants move with any
+  change of the integration), against the target of 0.1 %.
 
-The closed loop is the evaluation's (efclab.simulate.full_vehicle_runs, loop_cache): LM wheel, 80 km/h, the calibrated random track,
-30 Hz Butterworth sensing chain, 1 ms control step, RK4 substeps chosen by the stability rule. The damper is the
-evaluation's default, the identified MR damper (Bouc-Wen, current lag, x5 force scale, inverse model);
-``--damper FILE`` runs another (``data/damper/ideal_damper.toml``: the ideal variable damper).
-The reference is slow (a Python loop per step), so by default it runs 2 s of the same run and its time is scaled
-to 20 s (its cost per step is constant); ``--reference-seconds 20`` runs all of it.
+The closed loop is the evaluation's (efclab.simulate.loop_cache, full_vehicle_runs): the calibrated random track
+(seed 0), the 30 Hz Butterworth sensing chain, 1 ms control step, the identified MR damper (``--damper FILE`` for
+another). ``--smallest`` runs it all in a few seconds (2 s runs, one condition, two strategies: a smoke test).
 
-    python benchmarks/bench_full_vehicle.py [--damper FILE] [--repeats 5] [--reference-seconds 2]
+    python benchmarks/bench_full_vehicle.py [--smallest] [--damper FILE] [--repeats 5] [--skip-accuracy]
 """
 
 from __future__ import annotations
@@ -26,91 +28,145 @@ for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
-import statistics  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from efclab.simulate import conditions, damper_choice, evaluation_settings, loop_cache  # noqa: E402
+from efclab.simulate import conditions, damper_choice, evaluation_settings, full_vehicle_runs, loop_cache  # noqa: E402
 from efclab.simulate.reference import simulate_reference  # noqa: E402
 
-SIMULATED_S = 20.0
-REAL_TIME_TARGET = 200.0
-REFERENCE_TARGET = 50.0
+REAL_TIME_TARGET = 1000.0
+ACCURACY_TARGET = 1e-3
+REFERENCE_SUBSTEPS = 12
+SWITCHING = ("add", "shadd")
+INTEGRATORS = ("rk4", "exponential")
+
+
+def timed_runs(compiled, track: np.ndarray, repeats: int) -> tuple[float, float, object]:
+    """Best wall time and best CPU time of ``repeats`` runs, s, and the last result."""
+    times, cpu_times = [], []
+    for _ in range(max(1, repeats)):
+        started, cpu_started = time.perf_counter(), time.process_time()
+        result = compiled.simulator.simulate(track)
+        times.append(time.perf_counter() - started)
+        cpu_times.append(time.process_time() - cpu_started)
+    return min(times), min(cpu_times), result
+
+
+def speed(damper, simulated_s: float, repeats: int, reference_s: float) -> None:
+    """Time one EFC run with each integrator; the RK4 loop against the NumPy reference."""
+    base = dataclasses.replace(
+        evaluation_settings.EvaluationSettings(), duration_s=max(simulated_s, 5.0), lead_in_s=0.0, fade_in_s=0.0
+    )
+    print(f"damper: {type(damper).__name__}; condition LM 80 km/h, EFC on both bogies, {simulated_s:g} s simulated")
+    rates = {}
+    results = {}
+    for integrator in INTEGRATORS:
+        settings = dataclasses.replace(base, integrator=integrator)
+        started = time.perf_counter()
+        compiled = loop_cache.compiled_condition("lm", 80.0, "efc", damper, settings)
+        build_s = time.perf_counter() - started
+        track = conditions.condition_track_inputs(compiled.vehicle, 0, settings).values
+        track = track[: round(simulated_s / settings.control_step_s) + 1]
+        wall, cpu, result = timed_runs(compiled, track, repeats)
+        rates[integrator] = (simulated_s / wall, simulated_s / cpu, wall, cpu)
+        results[integrator] = (compiled, track, result)
+        print(
+            f"  {integrator:>11}: {compiled.loop.settings.substeps} substeps, build/load {build_s:.2f} s; "
+            f"{wall * 1e3:.1f} ms wall, {cpu * 1e3:.1f} ms CPU (best of {max(1, repeats)}): "
+            f"{simulated_s / wall:.0f}x real time, {simulated_s / cpu:.0f}x per core by CPU time"
+        )
+    ratio_wall = rates["rk4"][2] / rates["exponential"][2]
+    ratio_cpu = rates["rk4"][3] / rates["exponential"][3]
+    best = rates["exponential"][1]
+    print(
+        f"  exponential vs RK4: {ratio_wall:.2f}x faster by wall time, {ratio_cpu:.2f}x by CPU time; "
+        f"{best:.0f}x real time per core (target >= {REAL_TIME_TARGET:g}x: "
+        f"{'met' if best >= REAL_TIME_TARGET else 'NOT met'})"
+    )
+    compiled, track, result = results["rk4"]
+    steps = track.shape[0] - 1
+    reference_steps = min(steps, round(reference_s / compiled.loop.settings.control_step_s))
+    started = time.perf_counter()
+    reference = simulate_reference(compiled.loop, track[: reference_steps + 1])
+    reference_run_s = (time.perf_counter() - started) * steps / reference_steps
+    name = evaluation_settings.FRONT_FLOOR_ACCELERATION
+    difference = np.max(np.abs(result[name][:reference_steps] - reference[name])) / np.max(np.abs(reference[name]))
+    print(
+        f"  NumPy reference of the RK4 loop: {reference_run_s:.1f} s per run (from {reference_steps} steps); "
+        f"compiled RK4 {reference_run_s / rates['rk4'][2]:.0f}x faster, exponential "
+        f"{reference_run_s / rates['exponential'][2]:.0f}x; largest difference RK4 vs reference {difference:.1e} "
+        "of the front-floor acceleration's peak"
+    )
+    exponential = results["exponential"][2]
+    difference = np.max(np.abs(exponential[name] - result[name])) / np.max(np.abs(result[name]))
+    print(f"  largest difference exponential vs RK4 over the run: {difference:.1e} of the front-floor peak")
+
+
+def accuracy(damper, run_settings, condition_list, strategies) -> None:
+    """Each integrator's indices against the 12-substep RK4 reference, the largest relative difference."""
+    reference_settings = dataclasses.replace(run_settings, integrator="rk4", substeps=REFERENCE_SUBSTEPS)
+    worst: dict[tuple[str, bool, str], tuple[float, str]] = {}
+    cpu: dict[str, float] = {name: 0.0 for name in (*INTEGRATORS, "reference")}
+    for profile, speed_km_per_h in condition_list:
+        for strategy in strategies:
+            started = time.process_time()
+            truth = full_vehicle_runs.run_evaluation(
+                profile, speed_km_per_h, strategy, damper=damper, settings=reference_settings
+            ).indices
+            cpu["reference"] += time.process_time() - started
+            for integrator in INTEGRATORS:
+                settings = dataclasses.replace(run_settings, integrator=integrator)
+                started = time.process_time()
+                indices = full_vehicle_runs.run_evaluation(
+                    profile, speed_km_per_h, strategy, damper=damper, settings=settings
+                ).indices
+                cpu[integrator] += time.process_time() - started
+                for name in evaluation_settings.INDEX_NAMES:
+                    error = abs(indices.index(name) / truth.index(name) - 1.0)
+                    key = (integrator, strategy in SWITCHING, name)
+                    if error >= worst.get(key, (-1.0, ""))[0]:
+                        worst[key] = (error, f"{strategy} {profile} {speed_km_per_h:g}")
+    print(
+        f"accuracy: largest |index / index of RK4 x {REFERENCE_SUBSTEPS} - 1| over {len(condition_list)} "
+        f"condition(s) x {len(strategies)} strategies ({run_settings.lead_in_s:g} s lead-in + "
+        f"{run_settings.duration_s:g} s evaluated; target {ACCURACY_TARGET:.1%}); CPU s of the runs (compiles "
+        f"included): " + ", ".join(f"{name} {seconds:.1f}" for name, seconds in cpu.items())
+    )
+    for integrator in INTEGRATORS:
+        for switching in (False, True):
+            group = [k for k in worst if k[0] == integrator and k[1] == switching]
+            if not group:
+                continue
+            label = "ADD, SH-ADD" if switching else "the others"
+            cells = ", ".join(f"{k[2]} {worst[k][0]:.2e} ({worst[k][1]})" for k in group)
+            largest = max(worst[k][0] for k in group)
+            verdict = "met" if largest <= ACCURACY_TARGET else "NOT met"
+            print(f"  {integrator:>11}, {label}: {cells} -> {verdict}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--damper", help="damper file (.json MR, .toml ideal); default: the evaluation's default")
-    parser.add_argument("--repeats", type=int, default=5, help="timed repetitions of the compiled run (best kept)")
-    parser.add_argument("--reference-seconds", type=float, default=2.0, help="simulated time of the reference run")
+    parser.add_argument("--repeats", type=int, default=5, help="timed repetitions of each run (best kept)")
+    parser.add_argument("--smallest", action="store_true", help="a few seconds: 2 s runs, one condition")
+    parser.add_argument("--skip-accuracy", action="store_true", help="time only")
     arguments = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # pin to one core
-
     damper = damper_choice.load_damper(arguments.damper)
-    settings = dataclasses.replace(
-        evaluation_settings.EvaluationSettings(), duration_s=SIMULATED_S, lead_in_s=0.0, fade_in_s=0.0
-    )
-    started = time.perf_counter()
-    compiled = loop_cache.compiled_condition("lm", 80.0, "efc", damper, settings)
-    build_s = time.perf_counter() - started
-    track = conditions.condition_track_inputs(compiled.vehicle, 0, settings).values
-    steps = track.shape[0] - 1
-
-    times, cpu_times = [], []
-    for _ in range(max(1, arguments.repeats)):
-        started, cpu_started = time.perf_counter(), time.process_time()
-        result = compiled.simulator.simulate(track)
-        times.append(time.perf_counter() - started)
-        cpu_times.append(time.process_time() - cpu_started)
-    best, best_cpu = min(times), min(cpu_times)
-
-    reference_steps = min(steps, round(arguments.reference_seconds / settings.control_step_s))
-    started = time.perf_counter()
-    reference = simulate_reference(compiled.loop, track[: reference_steps + 1])
-    reference_s = time.perf_counter() - started
-    reference_per_run_s = reference_s * steps / reference_steps
-    name = evaluation_settings.FRONT_FLOOR_ACCELERATION
-    scale = np.max(np.abs(reference[name]))
-    difference = np.max(np.abs(result[name][:reference_steps] - reference[name])) / scale
-
-    real_time = SIMULATED_S / best
-    real_time_cpu = SIMULATED_S / best_cpu
-    ratio = reference_per_run_s / best
-    print(f"damper: {damper_choice.describe_damper(damper)}")
-    print(
-        f"closed loop: full vehicle (21 DOF), EFC on both bogies, {steps} steps of "
-        f"{settings.control_step_s * 1e3:g} ms, RK4 x {compiled.loop.settings.substeps}, "
-        f"{compiled.loop.state_size} states"
-    )
-    peak = conditions.peak_deflection_rate_m_per_s(result)
-    print(
-        f"substeps: chosen for {conditions.SUBSTEP_DEFLECTION_RATE_M_PER_S:g} m/s deflection rate; this run peaks at "
-        f"{peak:.3f} m/s, which needs {conditions.stable_substeps('lm', 80.0, damper, 1e-3, 1.25 * peak)} "
-        "(an evaluation reruns a run whose peak needs more)"
-    )
-    print(f"build + compile (or load from the disk cache): {build_s:.2f} s")
-    print(
-        f"compiled: {SIMULATED_S:g} s simulated in {best * 1e3:.1f} ms (best of {len(times)}; median "
-        f"{statistics.median(times) * 1e3:.1f} ms): {real_time:.0f}x real time (target >= {REAL_TIME_TARGET:g}x: "
-        f"{'met' if real_time >= REAL_TIME_TARGET else 'NOT met'})"
-    )
-    print(
-        f"compiled, CPU time of this process (what one core spends, whatever else the machine runs): "
-        f"{best_cpu * 1e3:.1f} ms: {real_time_cpu:.0f}x real time (target >= {REAL_TIME_TARGET:g}x: "
-        f"{'met' if real_time_cpu >= REAL_TIME_TARGET else 'NOT met'})"
-    )
-    print(f"machine load average (1 min): {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
-    print(
-        f"reference: {reference_steps * settings.control_step_s:g} s simulated in {reference_s:.2f} s, "
-        f"{reference_per_run_s:.1f} s for {SIMULATED_S:g} s"
-    )
-    print(
-        f"compiled vs reference: {ratio:.0f}x faster (target >= {REFERENCE_TARGET:g}x: "
-        f"{'met' if ratio >= REFERENCE_TARGET else 'NOT met'}); largest difference of the front-floor acceleration "
-        f"{difference:.1e} of its peak"
-    )
+    print(f"machine load average (1 min) at the start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    if arguments.smallest:
+        speed(damper, 2.0, 1, 0.05)
+        run_settings = evaluation_settings.EvaluationSettings(duration_s=5.0, lead_in_s=1.0, fade_in_s=1.0)
+        condition_list, strategies = (("lm", 80.0),), ("soft", "add")
+    else:
+        speed(damper, 20.0, arguments.repeats, 2.0)
+        run_settings = evaluation_settings.EvaluationSettings()
+        condition_list, strategies = evaluation_settings.PAPER_CONDITIONS, evaluation_settings.STRATEGY_ORDER
+    if not arguments.skip_accuracy:
+        accuracy(damper, run_settings, condition_list, strategies)
+    print(f"machine load average (1 min) at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
 
 
 if __name__ == "__main__":

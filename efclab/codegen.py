@@ -221,7 +221,142 @@ def compile_stepper(function: casadi.Function, settings: CompilerSettings | None
     loop = _STEPPER_LOOP.replace("PLACEHOLDER", PLACEHOLDER_NAME)
     for key, value in sizes.items():
         loop = loop.replace(key, str(int(value)))
-    built = cached_library(generated_code(function) + loop, settings)
+    return _loaded_stepper(function, cached_library(generated_code(function) + loop, settings))
+
+
+# The loop of compile_linear_stepper. The dense linear update is plain C (column by column: axpy loops of a
+# size fixed at compile time, which gcc vectorises without reassociating sums); the step function does the rest.
+_LINEAR_STEPPER_LOOP = """
+#include <stdlib.h>
+CASADI_SYMBOL_EXPORT int PLACEHOLDER_run(const casadi_real* x0, const casadi_real* inputs,
+                                         const casadi_real* constants, casadi_real* states, casadi_real* outputs,
+                                         long long steps) {
+  const casadi_real* arg[ARGUMENTS];
+  casadi_real* res[RESULTS];
+  const casadi_real* transition = constants + STEP_CONSTANTS;
+  const casadi_real* input_gain = transition + LINEAR_SIZE * LINEAR_SIZE;
+  const casadi_real* coupling_gain = input_gain + LINEAR_SIZE * LINEAR_INPUTS;
+  casadi_real free_response[LINEAR_SIZE];
+  casadi_real coupling[COUPLING_SIZE + 1];
+  casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * (INTEGER_WORK + 1));
+  casadi_real* w = (casadi_real*) malloc(sizeof(casadi_real) * (REAL_WORK + 1));
+  long long k;
+  int i, j, flag = 0;
+  if (!iw || !w) {
+    free(iw);
+    free(w);
+    return -1;
+  }
+  for (k = 0; k < steps; ++k) {
+    const casadi_real* x = k == 0 ? x0 : states + (k - 1) * STATE_SIZE;
+    const casadi_real* u = inputs + k * INPUT_SIZE;
+    casadi_real* x_next = states + k * STATE_SIZE;
+    for (i = 0; i < LINEAR_SIZE; ++i) free_response[i] = 0.0;
+    for (j = 0; j < LINEAR_SIZE; ++j) {
+      const casadi_real value = x[j];
+      const casadi_real* column = transition + j * LINEAR_SIZE;
+      for (i = 0; i < LINEAR_SIZE; ++i) free_response[i] += column[i] * value;
+    }
+    for (j = 0; j < LINEAR_INPUTS; ++j) {
+      const casadi_real value = u[j];
+      const casadi_real* column = input_gain + j * LINEAR_SIZE;
+      for (i = 0; i < LINEAR_SIZE; ++i) free_response[i] += column[i] * value;
+    }
+    arg[0] = x;
+    arg[1] = u;
+    arg[2] = constants;
+    arg[3] = free_response;
+    res[0] = x_next;
+    res[1] = outputs + k * OUTPUT_SIZE;
+    res[2] = coupling;
+    if (PLACEHOLDER(arg, res, iw, w, 0)) {
+      flag = 1;
+      break;
+    }
+    for (j = 0; j < COUPLING_SIZE; ++j) {
+      const casadi_real value = coupling[j];
+      const casadi_real* column = coupling_gain + j * LINEAR_SIZE;
+      for (i = 0; i < LINEAR_SIZE; ++i) x_next[i] += column[i] * value;
+    }
+  }
+  free(iw);
+  free(w);
+  return flag;
+}
+"""
+
+
+def linear_stepper_function(step: casadi.Function, linear_size: int, linear_inputs: int) -> casadi.Function:
+    """The step ``(x, u, c) -> (x_next, y)`` of :func:`compile_linear_stepper` as one CasADi function.
+
+    ``c`` = (q, Phi, G, H), the matrices column-major: x_next = s + (H r, 0) with ``(s, y, r) = step(x, u, q, f)``
+    and the free response f = Phi x[:L] + G u[:W]. It is the virtual machine's form of the compiled loop and the
+    definition that loop is tested against.
+    """
+    x = casadi.MX.sym("x", step.numel_in(0))
+    u = casadi.MX.sym("u", step.numel_in(1))
+    q_size, coupling_size = step.numel_in(2), step.numel_out(2)
+    c = casadi.MX.sym("c", q_size + linear_size * (linear_size + linear_inputs + coupling_size))
+    offset = q_size
+    matrices = []
+    for columns in (linear_size, linear_inputs, coupling_size):
+        matrices.append(casadi.reshape(c[offset : offset + linear_size * columns], linear_size, columns))
+        offset += linear_size * columns
+    transition, input_gain, coupling_gain = matrices
+    free_response = casadi.mtimes(transition, x[:linear_size]) + casadi.mtimes(input_gain, u[:linear_inputs])
+    x_next, y, coupling = step(x, u, c[:q_size], free_response)
+    x_next = casadi.vertcat(x_next[:linear_size] + casadi.mtimes(coupling_gain, coupling), x_next[linear_size:])
+    return casadi.Function(f"{step.name()}_linear", [x, u, c], [x_next, y], ["x", "u", "c"], ["x_next", "y"])
+
+
+def compile_linear_stepper(
+    step: casadi.Function, linear_size: int, linear_inputs: int, settings: CompilerSettings | None = None
+) -> Stepper:
+    """A compiled (cached) loop around a step that splits into a dense linear part and the rest.
+
+    ``step (x, u, q, f) -> (s, y, r)``: f is the free response Phi x[:L] + G u[:W] of the linear part (computed
+    in the loop's C), s the next state with its first L entries = f (the step passes them through), r the
+    coupling inputs of the step, added as H r. The loop runs :func:`linear_stepper_function`: its constants are
+    (q, Phi, G, H), the matrices column-major, numbers of the run, so the compiled code holds none of them.
+    Without a working C compiler that function runs on CasADi's virtual machine (a warning says so).
+    """
+    settings = settings if settings is not None else CompilerSettings()
+    if step.n_in() != 4 or step.n_out() != 3:
+        raise ValueError("compile_linear_stepper needs a function (x, u, q, f) -> (x_next, y, r)")
+    for index in range(4):
+        if not step.sparsity_in(index).is_dense() or step.size2_in(index) != 1:
+            raise ValueError(f"compile_linear_stepper: input {index} of {step.name()} must be a dense column")
+    for index in range(3):
+        if not step.sparsity_out(index).is_dense() or step.size2_out(index) != 1:
+            raise ValueError(f"compile_linear_stepper: output {index} of {step.name()} must be a dense column")
+    if step.numel_out(0) != step.numel_in(0) or step.numel_in(3) != linear_size:
+        raise ValueError("compile_linear_stepper: x_next must have the size of x, f the linear part's size")
+    if not (0 < linear_size <= step.numel_in(0) and 0 <= linear_inputs <= step.numel_in(1)):
+        raise ValueError("compile_linear_stepper: the linear part must fit in the state and the inputs")
+    function = linear_stepper_function(step, linear_size, linear_inputs)
+    if not settings.enabled:
+        return Stepper(function, "virtual-machine", None)
+    sizes = {
+        "ARGUMENTS": step.sz_arg(),
+        "RESULTS": step.sz_res(),
+        "INTEGER_WORK": step.sz_iw(),
+        "REAL_WORK": step.sz_w(),
+        "STATE_SIZE": step.numel_in(0),
+        "INPUT_SIZE": step.numel_in(1),
+        "OUTPUT_SIZE": step.numel_out(1),
+        "STEP_CONSTANTS": step.numel_in(2),
+        "LINEAR_SIZE": linear_size,
+        "LINEAR_INPUTS": linear_inputs,
+        "COUPLING_SIZE": step.numel_out(2),
+    }
+    loop = _LINEAR_STEPPER_LOOP.replace("PLACEHOLDER", PLACEHOLDER_NAME)
+    for key, value in sizes.items():
+        loop = loop.replace(key, str(int(value)))
+    return _loaded_stepper(function, cached_library(generated_code(step) + loop, settings))
+
+
+def _loaded_stepper(function: casadi.Function, built: tuple[str, Path] | None) -> Stepper:
+    """The Stepper of a compiled library's ``<name>_run``, or of the virtual machine if there is none."""
     if built is None:
         return Stepper(function, "virtual-machine", None)
     name, library = built

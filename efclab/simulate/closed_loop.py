@@ -40,16 +40,18 @@ import casadi
 import numpy as np
 
 from efclab.backend import CASADI
-from efclab.codegen import CompilerSettings, Stepper, compile_stepper
+from efclab.codegen import CompilerSettings, Stepper, compile_linear_stepper, compile_stepper
 from efclab.control.base import Strategy
 from efclab.errors import InputError, SimulationDivergedError
 from efclab.models.damper.base import DamperModel, Demand, Measurement
 from efclab.models.vehicle.base import LinearVehicle
+from efclab.simulate.exponential import VehicleDiscretisation, discretise
 from efclab.simulate.result import SimulationResult
 
 logger = logging.getLogger(__name__)
 
 MEASUREMENT_CHANNELS = ("carbody_acceleration", "carbody_velocity", "deflection", "deflection_rate")
+INTEGRATORS = ("rk4", "exponential")
 
 
 @dataclass(frozen=True)
@@ -59,10 +61,16 @@ class SimulationSettings:
     Attributes
     ----------
     control_step_s : the controller's sample time, s (1 kHz by default, as the paper's HIL)
-    substeps : RK4 substeps per control step (4 x 0.25 ms by default)
+    substeps : RK4 substeps per control step (4 x 0.25 ms by default): of the whole closed loop with
+        ``integrator="rk4"``, of the dampers' own states only with ``"exponential"``
     chunk_steps : control steps per call of the compiled loop; divergence is checked after each chunk
     state_limit : a vehicle coordinate or velocity beyond this (m, rad, m/s, rad/s) counts as diverged
     compiler : how the step is compiled
+    integrator : ``"rk4"``: classical RK4 of vehicle and dampers together; ``"exponential"``: the linear
+        vehicle exactly over the step (:mod:`efclab.simulate.exponential`), the dampers by RK4 substeps on the
+        predicted deflection rate, their forces fed back piecewise linearly (see :class:`ClosedLoop`)
+    corrections : with ``"exponential"``: damper integrations per step (1: predictor only; 2: once more on the
+        deflection rate the first pass's forces give)
     """
 
     control_step_s: float = 1e-3
@@ -70,11 +78,15 @@ class SimulationSettings:
     chunk_steps: int = 1000
     state_limit: float = 10.0
     compiler: CompilerSettings = field(default_factory=CompilerSettings)
+    integrator: str = "rk4"
+    corrections: int = 1
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.control_step_s) and self.control_step_s > 0):
             raise ValueError(f"SimulationSettings.control_step_s must be positive, got {self.control_step_s!r}")
-        for name in ("substeps", "chunk_steps"):
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"SimulationSettings.integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
+        for name in ("substeps", "chunk_steps", "corrections"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ValueError(f"SimulationSettings.{name} must be an integer >= 1, got {value!r}")
@@ -168,6 +180,7 @@ class ClosedLoop:
         self._build_layout()
         self._step_functions: tuple[casadi.Function, casadi.Function] | None = None
         self._stepper: Stepper | None = None
+        self._discretisation: VehicleDiscretisation | None = None
 
     # ----------------------------------------------------------------------------------------------- layout
     def _build_layout(self) -> None:
@@ -318,7 +331,19 @@ class ClosedLoop:
             "track_damping": mass_inverse @ vehicle.track_damping,
             "damper_gain": mass_inverse @ vehicle.damper_deflection.T,
         }
-        return {name: casadi.sparsify(casadi.DM(value)) for name, value in products.items()}
+        matrices = {name: casadi.sparsify(casadi.DM(value)) for name, value in products.items()}
+        if self.settings.integrator == "exponential":
+            # How the dampers' forces over the step move their own deflection rates at its end (the predictor's
+            # matrix; dense, so every speed has the same structure).
+            rates = np.hstack([np.zeros_like(vehicle.damper_deflection), vehicle.damper_deflection])
+            matrices["rate_coupling"] = casadi.DM(rates @ self.discretisation().force_gain)
+        return matrices
+
+    def discretisation(self) -> VehicleDiscretisation:
+        """The vehicle over one control step (exponential integrator), computed once per loop."""
+        if self._discretisation is None:
+            self._discretisation = discretise(self.vehicle, self.settings.control_step_s, self.settings.substeps)
+        return self._discretisation
 
     def with_vehicle(self, vehicle: LinearVehicle) -> ClosedLoop:
         """The same loop on another vehicle of the same structure (another speed, wheel profile or parameter set).
@@ -355,31 +380,63 @@ class ClosedLoop:
         """The control step as CasADi SX functions: ``step (z, u, q) -> (z_next, y)`` and ``constants (p, v) -> q``.
 
         ``p`` are the strategy parameters (:meth:`parameter_vector`), ``v`` the vehicle's matrix entries
-        (:meth:`vehicle_values`), ``q`` every expression of the step that depends on nothing else.
+        (:meth:`vehicle_values`), ``q`` every expression of the step that depends on nothing else. With the
+        exponential integrator the step is ``(z, u, q, f) -> (z_next, y, r)`` (see :meth:`stepper`).
         """
         if self._step_functions is not None:
             return self._step_functions
-        z, u, p, v, z_next, y = self._step_expressions()
-        expressions, symbols, parametric = casadi.extract_parametric([z_next, y], casadi.vertcat(p, v))
+        step = self._step_expressions()
+        inputs, outputs = [step["z"], step["u"]], [step["z_next"], step["y"]]
+        input_names, output_names = ["z", "u", "q"], ["z_next", "y"]
+        if "f" in step:
+            outputs.append(step["r"])
+            input_names.append("f")
+            output_names.append("r")
+        p, v = step["p"], step["v"]
+        expressions, symbols, parametric = casadi.extract_parametric(outputs, casadi.vertcat(p, v))
         expressions = casadi.cse(expressions)
         # p and v themselves stay inputs where they appear alone; the extracted expressions follow them.
         q = casadi.vertcat(p, v, *symbols)
+        inputs.append(q)
+        if "f" in step:
+            inputs.append(step["f"])
         constants = casadi.densify(casadi.vertcat(p, v, *parametric))
-        step = casadi.Function(
-            "closed_loop_step", [z, u, q], [casadi.densify(e) for e in expressions], ["z", "u", "q"], ["z_next", "y"]
+        function = casadi.Function(
+            "closed_loop_step", inputs, [casadi.densify(e) for e in expressions], input_names, output_names
         )
-        self._step_functions = (step, casadi.Function("closed_loop_constants", [p, v], [constants], ["p", "v"], ["q"]))
+        self._step_functions = (
+            function,
+            casadi.Function("closed_loop_constants", [p, v], [constants], ["p", "v"], ["q"]),
+        )
         return self._step_functions
 
     def constants(self, parameter_vector: np.ndarray) -> np.ndarray:
-        """The q input of the step for these strategy parameters and this vehicle."""
+        """The constants input of the compiled loop for these strategy parameters and this vehicle.
+
+        The step's q; with the exponential integrator followed by the vehicle's Phi, track gain and force gain
+        (column-major), the numbers of this speed and profile.
+        """
         _, function = self.step_functions()
-        return np.asarray(function(parameter_vector, self.vehicle_values()), dtype=float).reshape(-1)
+        q = np.asarray(function(parameter_vector, self.vehicle_values()), dtype=float).reshape(-1)
+        if self.settings.integrator != "exponential":
+            return q
+        exact = self.discretisation()
+        matrices = (exact.transition, exact.track_gain, exact.force_gain)
+        return np.concatenate([q, *(matrix.ravel(order="F") for matrix in matrices)])
 
     def stepper(self) -> Stepper:
-        """The compiled loop over the steps (cached on disk by its code, which holds no vehicle numbers)."""
+        """The compiled loop over the steps (cached on disk by its code, which holds no vehicle numbers).
+
+        With the exponential integrator the loop's C computes the vehicle's free response f = Phi x + G (w(0),
+        w(h)) before the step and adds the dampers' forces H r after it (:func:`efclab.codegen.compile_linear_stepper`).
+        """
         if self._stepper is None:
-            self._stepper = compile_stepper(self.step_functions()[0], self.settings.compiler)
+            step = self.step_functions()[0]
+            if self.settings.integrator == "exponential":
+                linear_size, track_inputs = 2 * self.vehicle.size, 2 * len(self.vehicle.track_input_names)
+                self._stepper = compile_linear_stepper(step, linear_size, track_inputs, self.settings.compiler)
+            else:
+                self._stepper = compile_stepper(step, self.settings.compiler)
         return self._stepper
 
     def _step_expressions(self):
@@ -491,21 +548,29 @@ class ClosedLoop:
             outputs += [casadi.mtimes(row, q), casadi.mtimes(row, dq), casadi.mtimes(row, acceleration)]
         outputs += [track_start[i] for i in range(m)]
 
-        # RK4 over the substeps, commands held, track interpolated linearly within the step.
-        substep = dt / self.settings.substeps
-        for index in range(self.settings.substeps):
-            start = index * substep
+        symbols = {"z": z, "u": u, "p": p, "v": v}
+        if self.settings.integrator == "exponential":
+            free_response = casadi.SX.sym("f", 2 * n)
+            x, coupling = self._exponential_step(
+                x, free_response, acceleration, applied_commands, matrices["rate_coupling"], deflection_rows
+            )
+            symbols.update(f=free_response, r=coupling)
+        else:
+            # RK4 over the substeps, commands held, track interpolated linearly within the step.
+            substep = dt / self.settings.substeps
+            for index in range(self.settings.substeps):
+                start = index * substep
 
-            def derivative(offset, state, start=start):
-                fraction = (start + offset) / dt
-                track = track_start + fraction * (track_end - track_start)
-                return dynamics(state, track, track_rate, applied_commands)[0]
+                def derivative(offset, state, start=start):
+                    fraction = (start + offset) / dt
+                    track = track_start + fraction * (track_end - track_start)
+                    return dynamics(state, track, track_rate, applied_commands)[0]
 
-            k1 = derivative(0.0, x)
-            k2 = derivative(0.5 * substep, x + 0.5 * substep * k1)
-            k3 = derivative(0.5 * substep, x + 0.5 * substep * k2)
-            k4 = derivative(substep, x + substep * k3)
-            x = x + (substep / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                k1 = derivative(0.0, x)
+                k2 = derivative(0.5 * substep, x + 0.5 * substep * k1)
+                k3 = derivative(0.5 * substep, x + 0.5 * substep * k2)
+                k4 = derivative(substep, x + substep * k3)
+                x = x + (substep / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
         z_next = casadi.vertcat(
             x,
@@ -517,7 +582,76 @@ class ClosedLoop:
         if z_next.numel() != self.state_size:
             raise ValueError(f"closed-loop state size changed over a step: {z_next.numel()} != {self.state_size}")
         # Dense outputs: a structurally zero row would change the layout of the results.
-        return z, u, p, v, casadi.densify(z_next), casadi.densify(casadi.vertcat(*outputs))
+        return {**symbols, "z_next": casadi.densify(z_next), "y": casadi.densify(casadi.vertcat(*outputs))}
+
+    def _exponential_step(self, x, free_response, acceleration, commands, rate_coupling, deflection_rows):
+        """The continuous state after one step of the exponential integrator, and the forces the vehicle gets.
+
+        The vehicle's part is the free response f (computed in the loop's C) plus H r after the step, r the
+        dampers' forces at their substep points t_i = i h / N. The dampers' states are integrated by RK4 over the
+        N substeps on the deflection rate of their own damper, quadratic in time through its value and slope
+        (the deflection acceleration) at the step start and its predicted value at the end; the deflection is its
+        integral. The prediction: the end rate of the free response plus the effect of the forces, predicted
+        to first order from the force and its rate at the step start; each further
+        correction integrates the dampers again on the end rate their last forces give. So the damper's force
+        couples back within the step, and the dampers' states stay with the rate they were integrated on.
+        """
+        vehicle = self.vehicle
+        n, dt, substeps = vehicle.size, self.settings.control_step_s, self.settings.substeps
+        substep = dt / substeps
+        q, dq = x[:n], x[n : 2 * n]
+        offsets = np.cumsum([2 * n] + [d.state_size for d in self.dampers])
+        starts = []
+        for j, damper in enumerate(self.dampers):
+            state = x[int(offsets[j]) : int(offsets[j + 1])]
+            deflection = casadi.mtimes(deflection_rows[j], q)
+            rate = casadi.mtimes(deflection_rows[j], dq)
+            rate_of_rate = casadi.mtimes(deflection_rows[j], acceleration)
+            force = damper.force(CASADI, state, deflection, rate, commands[j])
+            force_rate = _damper_force_rate(damper)(state, deflection, rate, rate_of_rate, commands[j])
+            starts.append((state, deflection, rate, rate_of_rate, force, force_rate))
+        points = [i * substep for i in range(substeps + 1)]
+        forces = [force + force_rate * t for (*_, force, force_rate) in starts for t in points]
+        end_rates = [casadi.mtimes(deflection_rows[j], free_response[n : 2 * n]) for j in range(len(self.dampers))]
+        for _ in range(self.settings.corrections):
+            predicted = casadi.vertcat(*end_rates) + casadi.mtimes(rate_coupling, casadi.vertcat(*forces))
+            forces, ends = [], []
+            for j, damper in enumerate(self.dampers):
+                state, deflection, rate, rate_of_rate, force, _ = starts[j]
+                # rate(t) = v0 + a0 t + c t^2 through v(h) = predicted; deflection(t) its integral.
+                curvature = (predicted[j] - rate - rate_of_rate * dt) / dt**2
+
+                def motion(t, deflection=deflection, rate=rate, rate_of_rate=rate_of_rate, curvature=curvature):
+                    return (
+                        deflection + rate * t + rate_of_rate * t**2 / 2 + curvature * t**3 / 3,
+                        rate + rate_of_rate * t + curvature * t**2,
+                    )
+
+                def derivative(s, t, damper=damper, command=commands[j], motion=motion):
+                    return damper.derivative(CASADI, s, *motion(t), command)
+
+                forces.append(force)
+                for index in range(substeps):
+                    t = points[index]
+                    k1 = derivative(state, t)
+                    k2 = derivative(state + 0.5 * substep * k1, t + 0.5 * substep)
+                    k3 = derivative(state + 0.5 * substep * k2, t + 0.5 * substep)
+                    k4 = derivative(state + substep * k3, t + substep)
+                    state = state + (substep / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                    forces.append(damper.force(CASADI, state, *motion(points[index + 1]), commands[j]))
+                ends.append(state)
+        return casadi.vertcat(free_response, *ends), casadi.vertcat(*forces)
+
+
+def _damper_force_rate(damper: DamperModel) -> casadi.Function:
+    """(state, deflection, rate, its rate, command) -> dF/dt of a damper at a held command (SX, inlined)."""
+    state = casadi.SX.sym("state", damper.state_size)
+    deflection, rate, rate_of_rate, command = (casadi.SX.sym(name) for name in ("x", "v", "a", "c"))
+    force = damper.force(CASADI, state, deflection, rate, command)
+    derivative = damper.derivative(CASADI, state, deflection, rate, command)
+    arguments = casadi.vertcat(state, deflection, rate)
+    force_rate = casadi.jtimes(force, arguments, casadi.vertcat(derivative, rate, rate_of_rate))
+    return casadi.Function("damper_force_rate", [state, deflection, rate, rate_of_rate, command], [force_rate])
 
 
 class CompiledSimulator:
@@ -627,6 +761,7 @@ def _result(
         "simulator": kind,
         "control_step_s": dt,
         "substeps": loop.settings.substeps,
+        "integrator": loop.settings.integrator,
         "strategies": [strategy.name for strategy in loop.strategies],
         "damper_command_delay_steps": list(loop.delay_steps),
         "parameters": dict(zip(loop.parameter_names, (float(v) for v in parameters), strict=True)),

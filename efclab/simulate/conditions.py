@@ -57,13 +57,17 @@ def stable_substeps(
     damper: DamperModel,
     control_step_s: float,
     deflection_rate_m_per_s: float | None = None,
+    integrator: str = "rk4",
 ) -> int:
     """The fewest RK4 substeps per control step with |lambda|*h <= 2.5 for the vehicle and the damper.
 
     ``deflection_rate_m_per_s``: the largest deflection rate the damper's rate is taken at (None: its design
-    velocity, the conservative choice for runs that are not checked afterwards).
+    velocity, the conservative choice for runs that are not checked afterwards). With the ``"exponential"``
+    integrator the vehicle is integrated exactly and only the damper's rate counts.
     """
-    rate = max(vehicle_rate_per_s(profile, float(speed_km_per_h)), damper_rate_per_s(damper, deflection_rate_m_per_s))
+    rate = damper_rate_per_s(damper, deflection_rate_m_per_s)
+    if integrator != "exponential":
+        rate = max(vehicle_rate_per_s(profile, float(speed_km_per_h)), rate)
     return max(1, math.ceil(rate * control_step_s / STABLE_RATE_STEP_PRODUCT - 1e-9))
 
 

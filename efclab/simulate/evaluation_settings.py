@@ -81,7 +81,7 @@ def read_track_settings(path: str | Path | None = None) -> TrackSettings:
     from efclab.models.parameters import build_settings, read_parameter_file
 
     parameter_file = read_parameter_file(path if path is not None else data_file(*TRACK_FILE))
-    return build_settings(TrackSettings, parameter_file.section("track"), str(parameter_file.path))
+    return build_settings(TrackSettings, parameter_file.section("track"), str(parameter_file.path), every_key=True)
 
 
 @functools.lru_cache(maxsize=1)
@@ -112,6 +112,9 @@ class EvaluationSettings:
     substeps : RK4 substeps per control step; None (default): the fewest that keep |lambda|*h <= 2.5 for the
         fastest eigenvalue of the vehicle and of the damper at 0.2 m/s deflection rate, each run checked
         afterwards against its peak deflection rate (:func:`stable_substeps`, :data:`SUBSTEP_DEFLECTION_RATE_M_PER_S`)
+    integrator : the closed loop's integrator (:class:`efclab.simulate.closed_loop.SimulationSettings`):
+        ``"rk4"`` of the whole loop, or ``"exponential"`` (the vehicle exact over the step, the dampers by RK4
+        substeps, so only the damper's rate sets the substeps)
     cutoff_Hz : the sensing chain's Butterworth cut-off, Hz, or None for no filter
     delay_s : extra delay in the sensing chain, s (whole control steps)
     noise : add white measurement noise of the ``noise_*`` standard deviations, drawn from the seed
@@ -128,6 +131,7 @@ class EvaluationSettings:
     fade_in_s: float = 2.0
     control_step_s: float = 1e-3
     substeps: int | None = None
+    integrator: str = "rk4"
     cutoff_Hz: float | None = 30.0
     delay_s: float = 0.0
     noise: bool = False
@@ -168,6 +172,8 @@ class EvaluationSettings:
             raise ValueError("EvaluationSettings.fade_in_s must not exceed lead_in_s (the fade-in is not evaluated)")
         if self.substeps is not None and not (isinstance(self.substeps, int) and self.substeps >= 1):
             raise ValueError(f"EvaluationSettings.substeps must be None or an integer >= 1, got {self.substeps!r}")
+        if self.integrator not in ("rk4", "exponential"):
+            raise ValueError(f"EvaluationSettings.integrator must be 'rk4' or 'exponential', got {self.integrator!r}")
         if self.duration_s < self.sperling.segment_s:
             raise ValueError(
                 f"EvaluationSettings.duration_s = {self.duration_s} s is shorter than one Sperling segment "
@@ -202,12 +208,12 @@ class EvaluationSettings:
     def simulation_settings(self, substeps: int):
         from efclab.simulate.closed_loop import SimulationSettings
 
-        return SimulationSettings(control_step_s=self.control_step_s, substeps=substeps)
+        return SimulationSettings(control_step_s=self.control_step_s, substeps=substeps, integrator=self.integrator)
 
     def structure_key(self) -> tuple:
         """What fixes the compiled closed loop besides vehicle, strategy, damper and substeps (noise values and
         track do not: they are inputs)."""
-        return (self.control_step_s, self.cutoff_Hz, self.delay_s)
+        return (self.control_step_s, self.cutoff_Hz, self.delay_s, self.integrator)
 
     def as_dict(self) -> dict[str, Any]:
         values = dataclasses.asdict(self)

@@ -119,11 +119,11 @@ def _simulate_stably(compiled, profile, speed_km_per_h, strategy_name, damper, s
         return result
     dt = settings.control_step_s
     if result is None:
-        needed = max(2 * substeps, stable_substeps(profile, speed_km_per_h, damper, dt))
+        needed = max(2 * substeps, stable_substeps(profile, speed_km_per_h, damper, dt, None, settings.integrator))
         reason = "the run diverged"
     else:
         peak = peak_deflection_rate_m_per_s(result)
-        needed = stable_substeps(profile, speed_km_per_h, damper, dt, 1.25 * peak)
+        needed = stable_substeps(profile, speed_km_per_h, damper, dt, 1.25 * peak, settings.integrator)
         if needed <= substeps:
             return result
         reason = f"its peak deflection rate {peak:.3f} m/s exceeds what {substeps} substeps keep stable"

@@ -64,7 +64,12 @@ def compiled_condition(
 
     vehicle = condition_vehicle(profile, float(speed_km_per_h))
     substeps = settings.substeps or stable_substeps(
-        profile, speed_km_per_h, damper, settings.control_step_s, SUBSTEP_DEFLECTION_RATE_M_PER_S
+        profile,
+        speed_km_per_h,
+        damper,
+        settings.control_step_s,
+        SUBSTEP_DEFLECTION_RATE_M_PER_S,
+        settings.integrator,
     )
     structure = (strategy_name, damper_key(damper), substeps, settings.structure_key())
     key = (profile, float(speed_km_per_h), *structure)
