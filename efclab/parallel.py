@@ -39,10 +39,37 @@ THREAD_VARIABLES = (
 def cap_threads() -> None:
     """Limit BLAS/OpenMP to one thread: the parallelism is across tasks, one per worker process.
 
-    Runs as the pool's initializer, before the worker imports NumPy (spawned workers start empty).
+    Runs in the pool's initializer, before the worker imports NumPy (spawned workers start empty).
     """
     for name in THREAD_VARIABLES:
         os.environ[name] = "1"
+
+
+# How often a worker looks whether its parent is still there, s: an orphan ends within this time.
+PARENT_CHECK_INTERVAL_S = 0.5
+
+
+def start_worker(parent_pid: int) -> None:
+    """The pool's initializer: cap the threads, ignore Ctrl-C, and end the worker when its parent is gone.
+
+    Ctrl-C reaches the whole process group; the parent alone answers it (and stops the pool), so a worker
+    ignores SIGINT instead of printing a traceback per task. A parent killed by SIGKILL cannot stop its pool:
+    a daemon thread sees the parent process change (the worker was re-parented) and exits the worker at once,
+    which also lets the pool's resource tracker end (its last user is gone).
+    """
+    import signal
+    import threading
+    import time
+
+    cap_threads()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def exit_with_parent() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_CHECK_INTERVAL_S)
+        os._exit(1)
+
+    threading.Thread(target=exit_with_parent, name="efclab-parent-watch", daemon=True).start()
 
 
 class SerialExecutor(Executor):
@@ -74,7 +101,10 @@ def process_pool(workers: int) -> ProcessPoolExecutor:
     if workers < 1:
         raise InputError(f"--workers must be at least 1, got {workers}")
     return ProcessPoolExecutor(
-        max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=cap_threads
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=start_worker,
+        initargs=(os.getpid(),),
     )
 
 
@@ -118,5 +148,11 @@ def open_executor(workers: int | None = None, scheduler: str | None = None) -> I
     pool = process_pool(count)
     try:
         yield pool
+    except BaseException:
+        # Interrupted (Ctrl-C, SIGTERM via efclab.cli) or failed: do not wait for the running tasks, which may take
+        # minutes; end the workers now. ProcessPoolExecutor has no public terminate before Python 3.14.
+        for process in list(getattr(pool, "_processes", {}).values()):
+            process.terminate()
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -56,9 +57,46 @@ def write_strategy_config(strategy_name: str, path: str, damper_file: str | None
     return config
 
 
+# Valid ranges of the strategies' tunable settings in an exported config: an order of magnitude around what the
+# tuner searches (c_sky 1e4-1e6 N*s/m, alpha -0.6-0.8, beta 0-3000 s/m, k_sc 0.1-10 k_s), the Oustaloup
+# approximation's |alpha| < 1 and the 1 kHz step's Nyquist limit for SH-ADD's frequency selector.
+PARAMETER_RANGES = {
+    "c_sky_Ns_per_m": (0.0, 1.0e7, "N*s/m"),
+    "fractional_order": (-0.999, 0.999, ""),
+    "beta_s_per_m": (0.0, 1.0e4, "s/m"),
+    "isolation_stiffness_N_per_m": (0.0, 1.0e8, "N/m"),
+    "secondary_stiffness_N_per_m": (0.0, 1.0e8, "N/m"),
+    "frequency_selector_rad_per_s": (0.0, 3141.6, "rad/s"),
+}
+
+
+def check_parameter_ranges(config_path: str) -> None:
+    """Refuse a config whose tunable settings lie outside :data:`PARAMETER_RANGES` (e.g. c_sky = 1e30)."""
+    from efclab.errors import InputError, check_range
+    from efclab.export.config import ControllerConfig
+
+    for name, value in ControllerConfig.read(config_path).strategy.tunable_parameters().items():
+        if name in PARAMETER_RANGES:
+            low, high, unit = PARAMETER_RANGES[name]
+            try:
+                check_range(value, name, low, high, unit)
+            except InputError as error:
+                raise InputError(f"{config_path}: [strategy] {error}") from None
+
+
 def run_export(arguments: argparse.Namespace) -> int:
     from efclab.errors import InputError
+    from efclab.fileio import check_output_file, check_output_folder, manifest, write_json_atomic
 
+    # Every output checked before anything is written (a bad --fmu must not leave the C code behind).
+    if arguments.c_code:
+        check_output_folder(arguments.c_code, "--c-code")
+    if arguments.fmu:
+        check_output_file(arguments.fmu, "--fmu", (".fmu",))
+    if arguments.write_config:
+        check_output_file(arguments.write_config, "--write-config", (".toml",))
+    if arguments.config:
+        check_parameter_ranges(arguments.config)
     written: list[str] = []
     config = arguments.config
     if arguments.strategy:
@@ -81,6 +119,9 @@ def run_export(arguments: argparse.Namespace) -> int:
         from efclab.export.fmu import build_fmu
 
         written.append(str(build_fmu(config, arguments.fmu)))
+    # the manifest beside the first output (C folder, else the FMU or the config)
+    beside = Path(arguments.c_code) if arguments.c_code else Path(written[0]).parent
+    write_json_atomic(beside / "export.manifest.json", manifest("efclab export", {"files": written}, [config]))
     if arguments.json:
         print(json.dumps({"files": written}))
     else:

@@ -101,9 +101,14 @@ def check_tests_for_the_model(tests) -> None:
 
 
 def _convert(arguments: argparse.Namespace) -> int:
+    from efclab.fileio import check_output_folder, manifest, write_json_atomic
     from efclab.identify.convert import convert_files
 
-    for path in convert_files(arguments.sources, arguments.out):
+    folder = check_output_folder(arguments.out, "--out")
+    written = convert_files(arguments.sources, folder)
+    settings = {"files": [str(path) for path in written]}
+    write_json_atomic(folder / "convert.manifest.json", manifest("efclab convert", settings, arguments.sources))
+    for path in written:
         print(path)
     return 0
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from efclab.identify.measurements import (
     CURRENT,
     DISPLACEMENT,
     FORCE,
+    MINIMUM_ROWS,
     TIME,
     VELOCITY,
     DamperTest,
@@ -104,6 +106,8 @@ def read_source_text(path: str | os.PathLike[str]) -> tuple[DamperTest, SourceTe
         row_numbers.append(index)
     if not rows:
         raise InputError(f"{path}: empty file")
+    if len(rows) < MINIMUM_ROWS:
+        raise InputError(f"{path}: row {row_numbers[-1]}: only {len(rows)} data rows (need {MINIMUM_ROWS})")
     table = np.asarray(rows)
     arrays = {
         TIME: table[:, 0],
@@ -145,12 +149,21 @@ def convert_files(
     """
     tests = [read_source_text(source)[0] for source in sources]
     output_folder = Path(output_folder)
-    written = []
-    for test in tests:
-        metadata = dict(test.metadata)
-        metadata.update(extra_metadata or {})
-        destination = output_folder / f"{test.name}.csv"
-        write_test_csv(test, destination, metadata)
-        read_test_csv(destination)
-        written.append(destination)
+    output_folder.mkdir(parents=True, exist_ok=True)
+    # Written and read back in a temporary folder first; moved into place only when every file passed, so a
+    # refused file leaves nothing behind (the folder is removed on any error, also on Ctrl-C and SIGTERM).
+    with tempfile.TemporaryDirectory(prefix=".convert.", dir=output_folder) as staging:
+        staged = []
+        for test in tests:
+            metadata = dict(test.metadata)
+            metadata.update(extra_metadata or {})
+            temporary = Path(staging) / f"{test.name}.csv"
+            write_test_csv(test, temporary, metadata)
+            read_test_csv(temporary)
+            staged.append(temporary)
+        written = []
+        for temporary in staged:
+            destination = output_folder / temporary.name
+            os.replace(temporary, destination)
+            written.append(destination)
     return written

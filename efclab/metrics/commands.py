@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import argparse
 
+# Units check of `ride`: a carbody's RMS acceleration stays well under 1 m/s^2 in service (the paper's runs:
+# 0.1-0.3 m/s^2; a Sperling index of 4.5, "dangerous", is about 1.6 m/s^2 RMS at 1 Hz). 5 m/s^2 RMS, half a g
+# sustained, is beyond any carbody; a record in mm/s^2 is a thousand times its value in m/s^2.
+MAXIMUM_CARBODY_RMS_M_PER_S2 = 5.0
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -70,9 +75,10 @@ def format_table(result, record) -> str:
 
 
 def run_ride(arguments: argparse.Namespace) -> int:
-    import json
+    import numpy as np
 
     from efclab.errors import InputError
+    from efclab.fileio import json_text
     from efclab.metrics.record import read_acceleration_csv
     from efclab.metrics.sperling import SperlingSettings, sperling_index
 
@@ -80,12 +86,18 @@ def run_ride(arguments: argparse.Namespace) -> int:
         direction=arguments.direction, segment_s=arguments.segment, window=arguments.window, combine=arguments.combine
     )
     record = read_acceleration_csv(arguments.csv, arguments.column)
+    rms = float(np.sqrt(np.mean(np.square(record.acceleration_m_per_s2 - np.mean(record.acceleration_m_per_s2)))))
+    if rms > MAXIMUM_CARBODY_RMS_M_PER_S2:
+        raise InputError(
+            f"{record.path}: column '{record.column}': RMS acceleration {rms:.4g} m/s^2 is implausible for a carbody "
+            f"(at most {MAXIMUM_CARBODY_RMS_M_PER_S2:g} m/s^2; mm/s^2 or cm/s^2 in an m/s^2 column?)"
+        )
     try:
         result = sperling_index(record.acceleration_m_per_s2, record.sample_rate_Hz, settings)
     except InputError as error:
         raise InputError(f"{record.path}: column '{record.column}': {error}") from None
     if arguments.json:
-        print(json.dumps(ride_payload(result, record)))
+        print(json_text(ride_payload(result, record)))
     else:
         print(format_table(result, record))
     return 0

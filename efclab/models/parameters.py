@@ -72,12 +72,21 @@ def read_parameter_file(path: str | Path) -> ParameterFile:
     return ParameterFile(path=path, values=values, sources=sources, metadata=metadata)
 
 
-def build_settings(settings_class: type[SettingsType], mapping: dict[str, Any], where: str) -> SettingsType:
-    """Build a frozen settings dataclass from a mapping, rejecting unknown and missing keys."""
+def build_settings(
+    settings_class: type[SettingsType], mapping: dict[str, Any], where: str, every_key: bool = False
+) -> SettingsType:
+    """Build a frozen settings dataclass from a mapping, rejecting unknown and missing keys.
+
+    ``every_key``: also the keys whose field has a default must be in the file (a file that states its values,
+    e.g. a calibrated track: a missing amplitude factor must not silently become the default 1.0).
+    """
     names = {field.name for field in dataclasses.fields(settings_class)}  # type: ignore[arg-type]
     unknown = sorted(set(mapping) - names)
     if unknown:
         raise InputError(f"{where}: unknown key(s) {', '.join(unknown)} for {settings_class.__name__}")
+    missing = sorted(names - set(mapping)) if every_key else []
+    if missing:
+        raise InputError(f"{where}: missing key(s) {', '.join(missing)} for {settings_class.__name__}")
     try:
         return settings_class(**mapping)
     except TypeError as error:

@@ -7,6 +7,7 @@ before any page is drawn.
 
 from __future__ import annotations
 
+import io
 import json
 import math
 from collections.abc import Iterable, Sequence
@@ -14,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from efclab.errors import InputError
+from efclab.fileio import read_text_file
 from efclab.layout import (  # noqa: F401 - the layout's names, re-exported for the section loaders
     COMPARE_DELAY,
     COMPARE_INDICES,
@@ -84,11 +86,12 @@ def read_csv(
     import pandas
 
     require_file(path)
+    content = read_text_file(path, "results file")  # one reader for every CSV: BOM, UTF-16, binary
     try:
-        frame = pandas.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
+        frame = pandas.read_csv(io.StringIO(content), dtype=str, keep_default_na=False, skipinitialspace=True)
     except pandas.errors.EmptyDataError:
         raise InputError(f"{path}: empty") from None
-    except (pandas.errors.ParserError, UnicodeDecodeError) as error:
+    except pandas.errors.ParserError as error:
         raise InputError(f"{path}: not a readable CSV file ({str(error).splitlines()[0]})") from None
     frame.columns = [str(name).strip() for name in frame.columns]
     for column in required:
@@ -131,6 +134,15 @@ def check_range(path: Path, frame, column: str, lower: float | None = None, uppe
         if (lower is not None and value < lower) or (upper is not None and value > upper):
             bounds = f"[{'-inf' if lower is None else lower}, {'inf' if upper is None else upper}]"
             raise InputError(f"{path}: row {index + 2}, column '{column}': {value:g} outside {bounds}")
+
+
+def check_choices(path: Path, frame, column: str, choices: Sequence[str]) -> None:
+    """Every value of the text column ``column`` is one of ``choices``; the first other row is named."""
+    for index, value in enumerate(frame[column]):
+        if value not in choices:
+            raise InputError(
+                f"{path}: row {index + 2}, column '{column}': unknown value {value!r} (expected {', '.join(choices)})"
+            )
 
 
 def check_unique(path: Path, frame, columns: Sequence[str]) -> None:

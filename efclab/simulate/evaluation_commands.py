@@ -21,12 +21,11 @@ reported with the time it diverged (exit status 3).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 from efclab.errors import InputError, check_range, check_seed
-from efclab.fileio import check_output_file, check_output_folder
+from efclab.fileio import check_output_file, check_output_folder, json_text
 from efclab.layout import COMPARE_FOLDER
 from efclab.progress import progress_bar
 
@@ -190,7 +189,7 @@ def run_evaluate_command(arguments: argparse.Namespace) -> int:
             "damper": describe_damper(damper),
             "settings": settings.as_dict(),
         }
-        print(json.dumps(payload, indent=2))
+        print(json_text(payload, indent=2))
         return 0
     print(
         f"{arguments.profile} wheel, {arguments.speed:g} km/h, seed {seed}, {settings.duration_s:g} s after a "
@@ -250,7 +249,7 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
     )
     if arguments.json:
         print(
-            json.dumps(
+            json_text(
                 {"files": [str(path) for path in written], "results": [row.as_dict() for row in result.table.rows]},
                 indent=2,
             )
@@ -261,7 +260,7 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
 
 
 def run_calibrate_command(arguments: argparse.Namespace) -> int:
-    from efclab.fileio import write_text_atomic
+    from efclab.fileio import manifest, write_json_atomic, write_text_atomic
     from efclab.simulate.damper_choice import load_damper
     from efclab.simulate.track_calibration import calibrate_track, track_file_text
 
@@ -274,8 +273,12 @@ def run_calibrate_command(arguments: argparse.Namespace) -> int:
     # the file, not the model: the calibration records the damper file and its sha256
     calibration = calibrate_track(arguments.target, range(arguments.seeds), damper=arguments.damper, settings=settings)
     write_text_atomic(out, track_file_text(calibration, settings))
+    write_json_atomic(
+        out.with_suffix(".manifest.json"),
+        manifest("efclab calibrate-track", calibration.as_dict(), _input_files(arguments)),
+    )
     if arguments.json:
-        print(json.dumps(calibration.as_dict(), indent=2))
+        print(json_text(calibration.as_dict(), indent=2))
     else:
         print(
             f"amplitude factor {calibration.track.amplitude_factor:.4f}: soft LM 80 km/h Sperling "

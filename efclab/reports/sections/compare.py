@@ -26,12 +26,14 @@ from efclab.reports.results import (
     COMPARE_SPECTRA,
     COMPARE_SPEED_RAMP,
     COMPARE_TIME_HISTORIES,
+    check_choices,
     check_range,
     check_unique,
     read_csv,
 )
 from efclab.reports.style import (
     CONTENT_RECT,
+    STRATEGY_ORDER,
     profile_label,
     sort_strategies,
     strategy_color,
@@ -87,6 +89,8 @@ def _condition_csv(path: Path, value_columns: tuple[str, ...], key: str | None):
         numeric=("speed_km_per_h", *value_columns),
         text=("profile", "strategy"),
     )
+    check_choices(path, frame, "strategy", STRATEGY_ORDER)
+    check_choices(path, frame, "profile", ("lm", "worn"))
     check_range(path, frame, "speed_km_per_h", lower=1e-6)
     check_unique(path, frame, (*CONDITION, "strategy") + ((key,) if key else ()))
     return frame

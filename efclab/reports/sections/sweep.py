@@ -17,11 +17,12 @@ from efclab.reports.document import PageCollector, Section, SectionData, registe
 from efclab.reports.results import (
     SWEEP_BETA_STUDY,
     SWEEP_TABLE,
+    check_choices,
     check_range,
     check_unique,
     read_csv,
 )
-from efclab.reports.style import CONTENT_RECT, sort_strategies, strategy_label, strategy_line_style
+from efclab.reports.style import CONTENT_RECT, STRATEGY_ORDER, sort_strategies, strategy_label, strategy_line_style
 from efclab.reports.tables import Table, draw_table, format_number
 
 SWEEP_COLUMNS = ("strategy", "frequency_Hz", "transmissibility", "hc_max_J", "lambda_mean")
@@ -42,6 +43,7 @@ def load_sweep(results_directory: Path) -> SectionData:
         optional_numeric=("lambda_mean",),
         text=("strategy",),
     )
+    check_choices(path, frame, "strategy", STRATEGY_ORDER)
     check_range(path, frame, "frequency_Hz", lower=1e-6)
     check_range(path, frame, "transmissibility", lower=0.0)
     check_range(path, frame, "hc_max_J", lower=0.0)
