@@ -15,7 +15,7 @@ import sys
 from efclab import __version__
 from efclab.errors import EfclabError, InputError, SimulationDivergedError
 
-# Subpackages whose ``commands`` module adds verbs, in the order they appear in ``--help``.
+# Modules that add verbs, in the order they appear in ``--help``.
 COMMAND_MODULES = (
     "efclab.identify.commands",
     "efclab.simulate.commands",
@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "efclab.tune.commands",
     "efclab.export.commands",
     "efclab.reports.commands",
+    "efclab.pipeline",
 )
 
 
@@ -41,13 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0, help="log progress (-vv: debug)")
     subparsers = parser.add_subparsers(dest="command", metavar="VERB", parser_class=_OneLineParser)
     for module_name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as error:
-            if error.name and (module_name + ".").startswith(error.name + "."):
-                continue  # that subpackage (or its commands module) is not there: it offers no verbs
-            raise
-        module.register(subparsers)
+        importlib.import_module(module_name).register(subparsers)
     return parser
 
 

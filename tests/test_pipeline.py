@@ -1,4 +1,4 @@
-"""``efclab run``: stages skip when their library is absent, failures are recorded, the manifest and PDF come last."""
+"""``efclab run``: stages call the verbs' library functions, failures are recorded, the manifest and PDF come last."""
 
 from __future__ import annotations
 
@@ -10,32 +10,16 @@ from pathlib import Path
 import pytest
 from reports_testkit import page_texts, sweep_frame
 
-import efclab.reports.run as run_module
+import efclab.pipeline as run_module
 from efclab.cli import main
 from efclab.errors import InputError
-from efclab.reports.run import QUICK, RunSettings, StageUnavailable, require, run_main_job
+from efclab.pipeline import QUICK, RunSettings, StageSkipped, run_main_job
 
 
 def _only(monkeypatch, replacements):
     """Replace stage functions by name (the others keep the real ones)."""
     stages = tuple((name, replacements.get(name, stage)) for name, stage in run_module.STAGES)
     monkeypatch.setattr(run_module, "STAGES", stages)
-
-
-def test_require_tells_absent_libraries_from_broken_ones(monkeypatch):
-    with pytest.raises(StageUnavailable, match="efclab.nothing_here not present yet"):
-        require("efclab.nothing_here", "anything")
-    with pytest.raises(StageUnavailable, match="efclab.fileio has no no_such_function yet"):
-        require("efclab.fileio", "atomic_path", "no_such_function")
-    assert require("efclab.fileio", "atomic_path").atomic_path is not None
-    # A library that is present but imports something missing is a real defect, not a skip.
-    monkeypatch.setattr(
-        run_module.importlib,
-        "import_module",
-        lambda name: (_ for _ in ()).throw(ModuleNotFoundError("No module named 'lapack'", name="lapack")),
-    )
-    with pytest.raises(ModuleNotFoundError, match="lapack"):
-        require("efclab.identify.fit", "identify_damper")
 
 
 def test_run_skips_absent_stages_records_failures_and_reports_what_exists(tmp_path, monkeypatch):
@@ -45,7 +29,7 @@ def test_run_skips_absent_stages_records_failures_and_reports_what_exists(tmp_pa
         return "3 strategies"
 
     def absent(context):
-        raise StageUnavailable("efclab.simulate.evaluate not present yet")
+        raise StageSkipped("no tuned controller config")
 
     def broken(context):
         raise InputError("data/damper/step.csv: row 3, column 'current_A': 1.5 outside [0, 1]")
@@ -74,10 +58,10 @@ def test_run_skips_absent_stages_records_failures_and_reports_what_exists(tmp_pa
     assert "Half-vehicle sweep" in texts[1] and "absent" in texts[1]
 
 
-def test_cli_run_today_exits_zero_or_names_its_failures(tmp_path, monkeypatch, capsys):
+def test_cli_run_exits_zero_or_names_its_failures(tmp_path, monkeypatch, capsys):
     # With only stages that skip, the run succeeds, writes its manifest, and says each stage was skipped.
     def absent(context):
-        raise StageUnavailable("library not present yet")
+        raise StageSkipped("nothing to do")
 
     _only(monkeypatch, {name: absent for name in run_module.STAGE_NAMES if name != "report"})
     directory = tmp_path / "results"
@@ -111,8 +95,8 @@ def synthetic_full_vehicle(monkeypatch):
     module = types.ModuleType("efclab.tune.full_vehicle")
     calls = []
 
-    def full_vehicle_objective(profiles, damper_file=None, seed=0):
-        calls.append({"profiles": profiles, "damper_file": damper_file, "seed": seed})
+    def full_vehicle_objective(profiles, damper_file=None, seed=0, duration_s=20.0):
+        calls.append({"profiles": profiles, "damper_file": damper_file, "seed": seed, "duration_s": duration_s})
         return SyntheticObjective(profiles=tuple(profiles), seed=seed)
 
     module.full_vehicle_objective = full_vehicle_objective
@@ -128,7 +112,7 @@ def test_tune_and_export_stages_on_the_real_tune_library(tmp_path, synthetic_ful
     settings = RunSettings(quick=False, seed=4, progress=False, stages=("tune", "export"))
     outcome = run_main_job(directory, settings)
     assert [(stage.name, stage.status) for stage in outcome.stages] == [("tune", "done"), ("export", "done")]
-    assert synthetic_full_vehicle == [{"profiles": ("lm", "worn"), "damper_file": None, "seed": 4}]
+    assert synthetic_full_vehicle == [{"profiles": ("lm", "worn"), "damper_file": None, "seed": 4, "duration_s": 20.0}]
     result = json.loads((directory / "tune" / "tune.json").read_text())
     assert result["evaluations"] == run_module.FULL.tune_budget and result["recheck"]["seeds"] == [5, 6]
     assert (directory / "tune" / "efc.toml").exists()
@@ -143,7 +127,7 @@ def test_tune_and_export_stages_on_the_real_tune_library(tmp_path, synthetic_ful
 
 
 def test_quick_run_on_the_real_sweep_library_feeds_the_report(tmp_path, monkeypatch):
-    # What exists today, end to end through the libraries, on a small budget (3 strategies x 3 frequencies).
+    # End to end through the sweep library and the report, on a small budget (3 strategies x 3 frequencies).
     import dataclasses
 
     import pandas as pd
@@ -169,81 +153,88 @@ def test_quick_run_on_the_real_sweep_library_feeds_the_report(tmp_path, monkeypa
 
 @pytest.mark.slow
 def test_cli_quick_run_end_to_end(tmp_path):
-    # The README's first command, as it runs today: every present stage on the quick budgets.
+    # The README's first command: every stage on the quick budgets.
     directory = tmp_path / "results"
     assert main(["run", "--out", str(directory), "--quick", "--no-progress"]) == 0
     manifest = json.loads((directory / "manifest.json").read_text())
     statuses = {stage["name"]: stage["status"] for stage in manifest["settings"]["stages"]}
     assert "failed" not in statuses.values()
-    for name in ("sweep", "compare", "tune", "export", "report"):  # the libraries present today
-        assert statuses[name] == "done", name
+    assert set(statuses.values()) == {"done"}, statuses
     texts = page_texts(directory / "report.pdf")
     for title in ("(paper Fig. 5a)", "(paper Table 2)", "(paper Fig. 12)", "(paper Fig. 13)", "Tuning: convergence"):
         assert any(title in text for text in texts), title
 
 
-def test_compare_stage_reduces_each_evaluation_to_the_compare_files(tmp_path, monkeypatch):
-    # The real evaluation module's tables and the real metrics, on a stand-in simulation: each strategy's
-    # front-floor acceleration is a 1 Hz sine of known amplitude, so the saved spectrum must peak there with it.
+def test_compare_stage_writes_what_efclab_compare_writes(tmp_path, monkeypatch):
+    # The stage is the compare verb's library (run_compare, write_compare) on the run's seed and quick settings; a
+    # stand-in simulation whose front-floor acceleration is a 1 Hz sine of known amplitude per strategy shows the
+    # saved spectra, histories and moving Sperling come from those runs, and the ramp and delay study run the
+    # paper's strategies (Fig. 12: all but PDD, Fig. 13: the semi-active ones).
     import numpy as np
     import pandas as pd
 
     from efclab.reports.sections.compare import load_compare
+    from efclab.simulate import compare, evaluation_settings, run_indices
 
-    evaluation = pytest.importorskip("efclab.simulate.evaluation")  # issue 4's library, landing
-    amplitude = {name: 0.1 + 0.02 * index for index, name in enumerate(evaluation.STRATEGY_ORDER)}
+    amplitude = {name: 0.1 + 0.02 * index for index, name in enumerate(evaluation_settings.STRATEGY_ORDER)}
 
     class FakeRun:
-        def __init__(self, profile, speed, strategy, seed, duration_s):
-            self.evaluated_time_s = np.arange(0.0, duration_s, 1e-3)
+        def __init__(self, profile, speed, strategy, seed, settings):
+            self.settings = settings
+            self.evaluated_time_s = np.arange(0.0, settings.duration_s, 1e-3)
             self.signal = amplitude[strategy] * np.sin(2 * np.pi * 1.0 * self.evaluated_time_s)
-            self.indices = evaluation.EvaluationIndices(
+            self.indices = run_indices.EvaluationIndices(
                 profile, speed, strategy, seed, 2.0 + amplitude[strategy], 4.0, 5.0, 10.0
             )
 
         def evaluated(self, name):
-            assert name == evaluation.FRONT_FLOOR_ACCELERATION
+            assert name == evaluation_settings.FRONT_FLOOR_ACCELERATION
             return self.signal
 
     monkeypatch.setattr(
-        evaluation,
+        compare,
         "run_evaluation",
         lambda profile, speed, strategy, parameters, seed, damper, settings: FakeRun(
-            profile, speed, strategy, seed, settings.duration_s
+            profile, speed, strategy, seed, settings
         ),
     )
-    experiments = []
+    studies = []
 
-    def fake_experiment(task):
-        experiments.append((task.kind, task.strategy, task.seed, task.quick))
-        if task.kind == "ramp":
-            return pd.DataFrame(
-                {
-                    "strategy": task.strategy,
-                    "speed_km_per_h": [10.0, 20.0],
-                    "acceleration_rms_m_per_s2": [0.1, 0.3],
-                    "yaw_envelope_rad_per_s2": [0.01, 0.02],
-                    "roll_envelope_rad_per_s2": [0.001, 0.002],
-                }
-            )
+    def fake_ramp(names, ramp, damper, settings, seed):
+        studies.append(("ramp", *names, seed))
         return pd.DataFrame(
             {
-                "strategy": task.strategy,
+                "strategy": names[0],
+                "speed_km_per_h": [10.0, 20.0],
+                "acceleration_rms_m_per_s2": [0.1, 0.3],
+                "yaw_envelope_rad_per_s2": [0.01, 0.02],
+                "roll_envelope_rad_per_s2": [0.001, 0.002],
+            }
+        )
+
+    def fake_delay(names, study, damper, settings, seed):
+        studies.append(("delay", *names, seed))
+        return pd.DataFrame(
+            {
+                "strategy": names[0],
                 "speed_range_km_per_h": "30-50",
                 "delay_ms": [0.0, 50.0],
                 "acceleration_rms_m_per_s2": [0.2, 0.25],
             }
         )
 
-    monkeypatch.setattr(run_module, "_experiment_task", fake_experiment)
+    monkeypatch.setattr(compare, "speed_ramp", fake_ramp)
+    monkeypatch.setattr(compare, "delay_study", fake_delay)
     monkeypatch.setattr(run_module.RunContext, "workers", property(lambda self: 1))
     directory = tmp_path / "results"
     outcome = run_main_job(directory, RunSettings(quick=True, seed=9, progress=False, stages=("compare",)))
     assert outcome.stages[0].status == "done", outcome.stages
     data = load_compare(directory)
     indices = data.content["indices"]
-    assert len(indices) == 28 and set(indices["strategy"]) == set(evaluation.STRATEGY_ORDER)
+    assert len(indices) == 28 and set(indices["strategy"]) == set(evaluation_settings.STRATEGY_ORDER)
     spectra = data.content["spectra"]
+    signals = compare.SignalSettings()
+    assert spectra["frequency_Hz"].max() <= signals.spectrum_maximum_Hz
     for strategy, value in amplitude.items():
         rows = spectra[(spectra["profile"] == "lm") & (spectra["speed_km_per_h"] == 80.0)]
         rows = rows[rows["strategy"] == strategy]
@@ -253,19 +244,18 @@ def test_compare_stage_reduces_each_evaluation_to_the_compare_files(tmp_path, mo
     one = history[
         (history["profile"] == "worn") & (history["speed_km_per_h"] == 100.0) & (history["strategy"] == "efc")
     ]
-    assert np.diff(one["time_s"]).mean() == pytest.approx(1 / run_module.HISTORY_RATE_HZ)
-    assert one["time_s"].max() < run_module.HISTORY_LENGTH_S
+    assert np.diff(one["time_s"]).mean() == pytest.approx(1 / signals.time_history_rate_Hz)
     moving = data.content["moving_sperling"]
-    assert moving["sperling"].notna().all() and moving["time_s"].min() == pytest.approx(run_module.MOVING_WINDOW_S / 2)
+    assert moving["sperling"].notna().all()
+    assert moving["time_s"].min() == pytest.approx(signals.moving_window_s / 2)
     assert pd.read_json(directory / "manifest.json", typ="series")["seed"] == 9
-    # Fig. 12 for every strategy, Fig. 13 for the semi-active ones, each on the run's seed and budget.
-    if pytest.importorskip("efclab.simulate.experiments"):
-        assert sorted(experiments) == sorted(
-            [("ramp", name, 9, True) for name in run_module.RAMP_STRATEGIES]
-            + [("delay", name, 9, True) for name in run_module.DELAY_STRATEGIES]
-        )
-        assert len(data.content["speed_ramp"]) == 2 * len(run_module.RAMP_STRATEGIES)
-        assert len(data.content["delay"]) == 2 * len(run_module.DELAY_STRATEGIES)
+    settings = compare.CompareSettings.quick(9)
+    assert sorted(studies) == sorted(
+        [("ramp", name, 9) for name in settings.ramp_strategies]
+        + [("delay", name, 9) for name in settings.delay_strategies]
+    )
+    assert len(data.content["speed_ramp"]) == 2 * len(settings.ramp_strategies)
+    assert len(data.content["delay"]) == 2 * len(settings.delay_strategies)
 
 
 def test_cli_run_refuses_a_negative_seed_and_writes_nothing(tmp_path, capsys):
@@ -278,30 +268,19 @@ def test_a_diverged_evaluation_fails_the_compare_stage_with_its_name(tmp_path, m
     import pickle
 
     from efclab.errors import EfclabError, SimulationDivergedError
-
-    evaluation = pytest.importorskip("efclab.simulate.evaluation")
+    from efclab.simulate import compare
 
     def diverge(profile, speed, strategy, parameters, seed, damper, settings):
         raise SimulationDivergedError("carbody lateral displacement above 1 m", 3.25)
 
-    monkeypatch.setattr(evaluation, "run_evaluation", diverge)
-    task = run_module._CompareTask("worn", 100.0, "add", 1, None, 10.0)
+    monkeypatch.setattr(compare, "run_evaluation", diverge)
+    monkeypatch.setattr(compare, "speed_ramp", lambda *arguments: None)  # not what this test is about
+    monkeypatch.setattr(compare, "delay_study", lambda *arguments: None)
+    settings = compare.CompareSettings.quick(1)
     with pytest.raises(EfclabError, match=r"worn 100 km/h add: .*diverged at t = 3\.250 s") as caught:
-        run_module._compare_task(task)
+        compare._table_run("worn", 100.0, "add", 1, None, settings)
     # What a worker raises must come back through the process pool as it was.
     assert str(pickle.loads(pickle.dumps(caught.value))) == str(caught.value)
     monkeypatch.setattr(run_module.RunContext, "workers", property(lambda self: 1))
     outcome = run_main_job(tmp_path / "results", RunSettings(quick=True, progress=False, stages=("compare",)))
     assert outcome.stages[0].status == "failed" and "diverged at t = 3.250 s" in outcome.stages[0].detail
-
-
-def test_quick_identify_waits_for_the_shipped_damper(tmp_path, monkeypatch):
-    pytest.importorskip("efclab.identify.pipeline")  # issue 3's library, landing
-    mr_damper = pytest.importorskip("efclab.models.damper.mr_damper")
-
-    def not_shipped():
-        raise InputError("data/damper/mr_damper.json: shipped data file not found")
-
-    monkeypatch.setattr(mr_damper, "default_damper_file", not_shipped)
-    outcome = run_main_job(tmp_path / "results", RunSettings(quick=True, progress=False, stages=("identify",)))
-    assert outcome.stages[0].status == "skipped" and "not shipped yet" in outcome.stages[0].detail

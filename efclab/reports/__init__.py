@@ -1,7 +1,7 @@
-"""PDF reports built only from saved results (docs/results.md), and the one-command main job (``efclab run``).
+"""PDF reports built only from saved results (docs/results.md).
 
 Public entry points: :func:`build_report` (``efclab report``), :func:`available_sections` (the section
-registry), :func:`register_section`, and :func:`efclab.reports.run.run_main_job` (``efclab run``). They are
+registry) and :func:`register_section`; ``efclab run`` (:mod:`efclab.pipeline`) calls them last. They are
 imported on first use, so that ``efclab --help`` (which imports the verbs' modules) does not load matplotlib.
 """
 

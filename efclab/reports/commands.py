@@ -1,9 +1,8 @@
-"""Verbs ``efclab report`` (the PDF from a results folder) and ``efclab run`` (the whole main job)."""
+"""The ``efclab report`` verb: the PDF from a results folder (``efclab run`` is :mod:`efclab.pipeline`'s)."""
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 SECTION_CHOICES = ("identify", "sweep", "compare", "tune", "all")
@@ -22,18 +21,6 @@ def register(subparsers) -> None:
     report.add_argument("--out", type=Path, default=None, help="PDF to write (default: RESULTS_DIR/report.pdf)")
     report.set_defaults(handler=_report)
 
-    run = subparsers.add_parser(
-        "run",
-        help="the main job on the shipped data: identify, sweep, evaluate, tune, export, report",
-        description="Run the whole pipeline on the shipped data and write every result, a manifest and the "
-        "PDF report into one results folder. Stages whose library is not present are skipped with a log line.",
-    )
-    run.add_argument("--out", type=Path, default=Path("results"), help="results folder (default: ./results)")
-    run.add_argument("--quick", action="store_true", help="reduced budgets for a first look (under 3 minutes)")
-    run.add_argument("--seed", type=int, default=20240601, help="seed of every random input (default: 20240601)")
-    run.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    run.set_defaults(handler=_run)
-
 
 def _report(arguments: argparse.Namespace) -> int:
     from efclab.reports.document import build_report
@@ -42,26 +29,4 @@ def _report(arguments: argparse.Namespace) -> int:
     summary = build_report(arguments.results, output, [arguments.section])
     absent = f"; absent: {', '.join(summary.absent)}" if summary.absent else ""
     print(f"{summary.path}: {summary.page_count} pages ({', '.join(summary.included)}{absent})")
-    return 0
-
-
-def _run(arguments: argparse.Namespace) -> int:
-    from efclab.errors import InputError
-    from efclab.reports.run import RunSettings, run_main_job
-
-    try:
-        settings = RunSettings(quick=arguments.quick, seed=arguments.seed, progress=not arguments.no_progress)
-    except ValueError as error:
-        raise InputError(f"--seed: {error}") from None
-    outcome = run_main_job(arguments.out, settings)
-    for stage in outcome.stages:
-        print(f"{stage.name:10s} {stage.status:8s} {stage.detail}")
-    if outcome.report is not None:
-        print(f"{outcome.report}: report written")
-    if outcome.failed:
-        print(
-            f"efclab run: {len(outcome.failed)} stage(s) failed: {', '.join(s.name for s in outcome.failed)}",
-            file=sys.stderr,
-        )
-        return 1
     return 0

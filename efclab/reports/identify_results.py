@@ -89,9 +89,9 @@ def save_identification_results(
     import pandas
 
     from efclab.backend import NUMPY
+    from efclab.fileio import write_csv_atomic
     from efclab.models.damper.mr_damper import simulate_force
     from efclab.reports.results import IDENTIFY_CURVES, IDENTIFY_FIT, IDENTIFY_INVERSE_MAP, IDENTIFY_STEPS
-    from efclab.reports.run import write_csv
 
     directory = Path(directory)
     fitted = set(fitted)
@@ -164,7 +164,7 @@ def save_identification_results(
         if frame is not None:
             path = directory / relative
             path.parent.mkdir(parents=True, exist_ok=True)
-            write_csv(frame, path)
+            write_csv_atomic(path, frame)
             written.append(path)
     table = lab.inverse_table
     velocities = np.linspace(0.0, max(table.velocity_m_per_s), INVERSE_MAP_VELOCITIES)
@@ -175,6 +175,6 @@ def save_identification_results(
         {"velocity_m_per_s": grid_velocity.ravel(), "force_N": grid_force.ravel(), "current_A": current}
     )
     path = directory / IDENTIFY_INVERSE_MAP
-    write_csv(inverse, path)
+    write_csv_atomic(path, inverse)
     written.append(path)
     return written

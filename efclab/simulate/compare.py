@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,6 +25,8 @@ from efclab.simulate.evaluation_settings import (
 from efclab.simulate.full_vehicle_runs import EvaluationRun, IndexTable, run_evaluation
 from efclab.simulate.plotting import plot_compare
 from efclab.simulate.ramp_and_delay import DelayStudySettings, SpeedRampSettings, delay_study, speed_ramp
+from efclab.simulate.seed_statistics import condition_rankings, paired_differences, ranking_groups
+from efclab.simulate.tuned_controllers import TunedController, run_tuned
 
 
 @dataclass(frozen=True)
@@ -93,6 +96,11 @@ class CompareSettings:
     delay : delay study settings, or None to skip it
     table_seeds : seeds of the index table over several tracks (:func:`seed_table`: indices_by_seed.csv,
         indices_mean.csv, rankings.csv); () for none
+    ramp_strategies, delay_strategies : of ``strategies``, those the speed ramp and the delay study run (the
+        paper's Fig. 12 shows all but PDD, Fig. 13 the semi-active ones)
+    controllers : tuned EFC settings (:class:`~efclab.simulate.tuned_controllers.TunedController`), each an extra
+        column ``efc:<label>`` of the tables, the seed table, the spectra and the moving Sperling (not of the ramp
+        and delay studies), on the same tracks
     """
 
     conditions: tuple[tuple[str, float], ...]
@@ -103,6 +111,9 @@ class CompareSettings:
     ramp: SpeedRampSettings | None
     delay: DelayStudySettings | None
     table_seeds: tuple[int, ...] = ()
+    ramp_strategies: tuple[str, ...] = ("soft", "hard", "sh", "add", "shadd", "efc")
+    delay_strategies: tuple[str, ...] = ("sh", "add", "shadd", "efc")
+    controllers: tuple[TunedController, ...] = ()
 
     @classmethod
     def paper(
@@ -125,8 +136,8 @@ class CompareSettings:
     def quick(
         cls, seed: int = 0, strategies: Sequence[str] = STRATEGY_ORDER, evaluation: EvaluationSettings | None = None
     ) -> CompareSettings:
-        """Reduced: 10 s evaluations, the ramp 5x faster (200 s from 0 to 140 km/h), the delay study at 0-100 ms in
-        20 ms steps over 20 s sweeps."""
+        """Reduced: 10 s evaluations, the ramp 5x faster (200 s from 0 to 140 km/h), the delay study's trend at 0, 50
+        and 100 ms over 20 s sweeps."""
         from efclab.simulate.evaluation_settings import PAPER_CONDITIONS
 
         evaluation = evaluation if evaluation is not None else EvaluationSettings()
@@ -137,7 +148,7 @@ class CompareSettings:
             dataclasses.replace(evaluation, duration_s=10.0),
             SignalSettings(),
             SpeedRampSettings(paper_ramp_s=200.0, hold_s=10.0),
-            DelayStudySettings(delays_ms=(0.0, 20.0, 40.0, 60.0, 80.0, 100.0), sweep_s=20.0, hold_s=10.0),
+            DelayStudySettings(delays_ms=(0.0, 50.0, 100.0), sweep_s=20.0, hold_s=10.0),
         )
 
     def as_dict(self) -> dict[str, Any]:
@@ -150,6 +161,9 @@ class CompareSettings:
             "ramp": dataclasses.asdict(self.ramp) if self.ramp else None,
             "delay": dataclasses.asdict(self.delay) if self.delay else None,
             "table_seeds": list(self.table_seeds),
+            "ramp_strategies": list(self.ramp_strategies),
+            "delay_strategies": list(self.delay_strategies),
+            "controllers": [controller.as_dict() for controller in self.controllers],
         }
 
 
@@ -166,10 +180,54 @@ class CompareResult:
     seed_table: Any = None
 
 
+def _table_run(
+    profile: str,
+    speed_km_per_h: float,
+    name: str,
+    seed: int,
+    damper: DamperModel,
+    settings: CompareSettings,
+    controller: TunedController | None = None,
+) -> tuple[Any, dict[str, Any]]:
+    """One table run and its signals (module-level: runs in worker processes); a tuned ``controller`` runs EFC
+    with its parameters under its own name."""
+    from efclab.errors import EfclabError
+
+    try:
+        if controller is not None:
+            run = run_tuned(controller, profile, speed_km_per_h, seed, damper, settings.evaluation)
+        else:
+            run = run_evaluation(profile, speed_km_per_h, name, None, seed, damper, settings.evaluation)
+    except EfclabError as error:
+        # Re-raised as a plain EfclabError: it crosses a process boundary intact (SimulationDivergedError's own
+        # constructor does not survive unpickling) and names the run.
+        raise EfclabError(f"{profile} {speed_km_per_h:g} km/h {name}: {error}") from None
+    return run.indices, condition_signals(run, settings.signals)
+
+
+def _study_run(kind: str, name: str, damper: DamperModel, settings: CompareSettings):
+    """One strategy's speed ramp or delay study, a DataFrame (module-level: runs in worker processes)."""
+    from efclab.errors import EfclabError
+
+    try:
+        if kind == "ramp":
+            return speed_ramp([name], settings.ramp, damper, settings.evaluation, settings.seed)
+        return delay_study([name], settings.delay, damper, settings.evaluation, settings.seed)
+    except EfclabError as error:
+        raise EfclabError(f"{kind} of {name}: {error}") from None
+
+
 def run_compare(
-    settings: CompareSettings, damper: DamperModel | None = None, progress: Callable[[str], None] | None = None
+    settings: CompareSettings,
+    damper: DamperModel | None = None,
+    progress: Callable[[str], None] | None = None,
+    executor: Executor | None = None,
 ) -> CompareResult:
-    """The index table with its signals, then the speed ramp and the delay study."""
+    """The index table with its signals, then the speed ramp and the delay study.
+
+    With an ``executor`` (a process pool of :mod:`efclab.parallel`), every table run and every strategy's ramp and
+    delay study is one task; results are read back in submission order, so they equal the serial ones.
+    """
     import pandas
 
     damper = damper if damper is not None else load_damper(None)
@@ -177,36 +235,57 @@ def run_compare(
         check_condition(profile, speed)
     for name in settings.strategies:
         check_strategy(name)
-    rows, parts = [], {"moving_sperling": [], "spectra": [], "time_histories": []}
-    total = len(settings.conditions) * len(settings.strategies)
-    for profile, speed in settings.conditions:
-        for name in settings.strategies:
-            run = run_evaluation(profile, speed, name, None, settings.seed, damper, settings.evaluation)
-            rows.append(run.indices)
-            for key, frame in condition_signals(run, settings.signals).items():
-                parts[key].append(frame)
-            if progress is not None:
-                progress(f"table {len(rows)}/{total}")
-    speed_ramp_frame = None
+    table_tasks = [
+        (profile, speed, name, None) for profile, speed in settings.conditions for name in settings.strategies
+    ]
+    table_tasks += [
+        (profile, speed, controller.strategy, controller)
+        for profile, speed in settings.conditions
+        for controller in settings.controllers
+    ]
+    study_tasks = []
     if settings.ramp is not None:
-        speed_ramp_frame = speed_ramp(
-            settings.strategies,
-            settings.ramp,
-            damper,
-            settings.evaluation,
-            settings.seed,
-            progress=(lambda done, count: progress(f"speed ramp {done}/{count}")) if progress else None,
-        )
-    delay_frame = None
+        study_tasks += [("ramp", name) for name in settings.strategies if name in settings.ramp_strategies]
     if settings.delay is not None:
-        delay_frame = delay_study(
-            settings.strategies,
-            settings.delay,
-            damper,
-            settings.evaluation,
-            settings.seed,
-            progress=(lambda done, count: progress(f"delay study {done}/{count}")) if progress else None,
-        )
+        study_tasks += [("delay", name) for name in settings.strategies if name in settings.delay_strategies]
+    total = len(table_tasks) + len(study_tasks)
+    done = 0
+
+    def finished(what: str) -> None:
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(f"{what} {done}/{total}")
+
+    if executor is None:
+        tables = []
+        for profile, speed, name, controller in table_tasks:
+            tables.append(_table_run(profile, speed, name, settings.seed, damper, settings, controller))
+            finished("table")
+        studies = []
+        for kind, name in study_tasks:
+            studies.append(_study_run(kind, name, damper, settings))
+            finished(kind)
+    else:
+        # The long ramps and delay sweeps go first, so that the workers finish together.
+        study_futures = [executor.submit(_study_run, kind, name, damper, settings) for kind, name in study_tasks]
+        table_futures = [
+            executor.submit(_table_run, profile, speed, name, settings.seed, damper, settings, controller)
+            for profile, speed, name, controller in table_tasks
+        ]
+        tables = []
+        for future in table_futures:
+            tables.append(future.result())
+            finished("table")
+        studies = []
+        for (kind, _), future in zip(study_tasks, study_futures, strict=True):
+            studies.append(future.result())
+            finished(kind)
+    parts = {key: [signals[key] for _, signals in tables] for key in ("moving_sperling", "spectra", "time_histories")}
+    frames = {
+        kind: [frame for (k, _), frame in zip(study_tasks, studies, strict=True) if k == kind]
+        for kind in ("ramp", "delay")
+    }
     seeds_frame = None
     if settings.table_seeds:
         seeds_frame = seed_table(
@@ -215,15 +294,16 @@ def run_compare(
             settings.table_seeds,
             damper,
             settings.evaluation,
-            progress=(lambda done, count: progress(f"seed table {done}/{count}")) if progress else None,
+            progress=(lambda count, _total: progress(f"seed table {count}/{_total}")) if progress else None,
+            controllers=settings.controllers,
         )
     return CompareResult(
-        table=IndexTable(tuple(rows)),
+        table=IndexTable(tuple(indices for indices, _ in tables)),
         moving_sperling=pandas.concat(parts["moving_sperling"], ignore_index=True),
         spectra=pandas.concat(parts["spectra"], ignore_index=True),
         time_histories=pandas.concat(parts["time_histories"], ignore_index=True),
-        speed_ramp=speed_ramp_frame,
-        delay=delay_frame,
+        speed_ramp=pandas.concat(frames["ramp"], ignore_index=True) if frames["ramp"] else None,
+        delay=pandas.concat(frames["delay"], ignore_index=True) if frames["delay"] else None,
         seed_table=seeds_frame,
     )
 
@@ -245,19 +325,20 @@ def seed_table(
     damper: DamperModel | None = None,
     settings: EvaluationSettings | None = None,
     progress: Callable[[int, int], None] | None = None,
+    controllers: Sequence[TunedController] = (),
 ):
     """The index table on each seed's track: one row per (seed, profile, speed, strategy) (indices_by_seed.csv).
 
     Every strategy of a seed and condition runs on the same track (common random numbers), so differences between
-    strategies are not blurred by the track scatter between seeds.
+    strategies are not blurred by the track scatter between seeds. Tuned ``controllers`` add rows ``efc:<label>``.
     """
     import pandas
 
-    from efclab.simulate.full_vehicle_runs import evaluate_conditions
+    from efclab.simulate.full_vehicle_runs import IndexTable, evaluate_conditions
 
     damper = damper if damper is not None else load_damper(None)
     seeds = tuple(int(seed) for seed in seeds)
-    total = len(seeds) * len(conditions) * len(strategies)
+    total = len(seeds) * len(conditions) * (len(strategies) + len(controllers))
     frames = []
     for number, seed in enumerate(seeds):
         done = number * len(conditions) * len(strategies)
@@ -267,6 +348,14 @@ def seed_table(
                 progress(done + count, total)
 
         frame = evaluate_conditions(conditions, strategies, seed, damper, settings, progress=report).to_pandas()
+        tuned = []
+        for profile, speed in conditions:
+            for controller in controllers:
+                tuned.append(run_tuned(controller, profile, speed, seed, damper, settings).indices)
+                if progress is not None:
+                    progress(done + len(conditions) * len(strategies) + len(tuned), total)
+        if tuned:
+            frame = pandas.concat([frame, IndexTable(tuple(tuned)).to_pandas()], ignore_index=True)
         frame.insert(0, "seed", seed)
         frames.append(frame)
     return pandas.concat(frames, ignore_index=True)
@@ -334,21 +423,17 @@ COMPARE_FILES = {
     "indices_by_seed": "indices_by_seed.csv",
     "indices_mean": "indices_mean.csv",
     "rankings": "rankings.csv",
+    "paired_differences": "paired_differences.csv",
+    "condition_rankings": "condition_rankings.csv",
 }
-
-
-def write_frame(frame, path) -> None:
-    """A DataFrame to CSV atomically (full float precision, NaN as an empty cell)."""
-    from efclab.fileio import atomic_path
-
-    with atomic_path(path) as temporary:
-        frame.to_csv(temporary, index=False, float_format="%.10g")
 
 
 def write_compare(result: CompareResult, folder, figures: bool = True) -> list:
     """Write ``folder``/indices.csv and the other compare/*.csv (the formats of efclab.reports.sections.compare),
     and with ``figures`` a PNG beside each; returns the written paths."""
     from pathlib import Path
+
+    from efclab.fileio import write_csv_atomic
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -362,13 +447,17 @@ def write_compare(result: CompareResult, folder, figures: bool = True) -> list:
         "indices_by_seed": result.seed_table,
         "indices_mean": None if result.seed_table is None else seed_means(result.seed_table),
         "rankings": None if result.seed_table is None else seed_rankings(result.seed_table),
+        "paired_differences": None if result.seed_table is None else paired_differences(result.seed_table),
+        "condition_rankings": None
+        if result.seed_table is None
+        else condition_rankings(result.seed_table, ranking_groups(list(result.seed_table["strategy"].unique()))),
     }
     written = []
     for key, frame in frames.items():
         if frame is None:
             continue
         path = folder / COMPARE_FILES[key]
-        write_frame(frame, path)
+        write_csv_atomic(path, frame)
         written.append(path)
     if figures:
         written += plot_compare(frames, folder)

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from efclab.errors import InputError
-from efclab.fileio import atomic_path
+from efclab.fileio import atomic_path, write_csv_atomic
 
 
 @dataclass(frozen=True)
@@ -69,8 +69,7 @@ class SimulationResult:
         """Write the result atomically: ``.npz`` (everything, reloadable) or ``.csv`` (outputs and states)."""
         path = Path(path)
         if path.suffix == ".csv":
-            with atomic_path(path) as temporary:
-                self.to_pandas().to_csv(temporary, float_format="%.9g")
+            write_csv_atomic(path, self.to_pandas(), index=True)
             return
         if path.suffix != ".npz":
             raise InputError(f"{path}: a simulation result is saved as .npz or .csv")

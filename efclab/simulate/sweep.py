@@ -526,7 +526,6 @@ def with_settling(settings: SweepSettings, settling_time_s: float) -> SweepSetti
 
 def write_sweep_csv(frame, path) -> None:
     """Write sweep rows atomically: the columns of ``SWEEP_COLUMNS``, ``lambda_mean`` empty where undefined."""
-    from efclab.fileio import atomic_path
+    from efclab.fileio import write_csv_atomic
 
-    with atomic_path(path) as temporary:
-        frame.to_csv(temporary, index=False, na_rep="", float_format="%.9g")
+    write_csv_atomic(path, frame)
