@@ -198,14 +198,20 @@ class FMUController(ControllerInstance):
             self._fmu.freeInstance()
 
 
-def open_controllers(path: str | Path, count: int) -> list[ControllerInstance]:
-    """``count`` independent instances of an exported controller: a config (.toml, run as its compiled C code)
-    or an FMU (.fmu)."""
+def check_controller_path(path: str | Path) -> Path:
+    """An existing controller config (.toml) or FMU (.fmu); InputError otherwise."""
     path = Path(path)
     if path.suffix not in CONTROLLER_SUFFIXES:
         raise InputError(f"--controller {path}: give a controller config (.toml) or an FMU (.fmu)")
     if not path.is_file():
         raise InputError(f"--controller {path}: file not found")
+    return path
+
+
+def open_controllers(path: str | Path, count: int) -> list[ControllerInstance]:
+    """``count`` independent instances of an exported controller: a config (.toml, run as its compiled C code)
+    or an FMU (.fmu)."""
+    path = check_controller_path(path)
     if path.suffix == ".fmu":
         first = FMUController(path, "controller_1")
         return [first] + [first.instance(f"controller_{index + 1}") for index in range(1, count)]
@@ -396,6 +402,8 @@ def run_exported_evaluation(
     check_condition(profile, speed_km_per_h)
     if not isinstance(damper, DamperModel):
         damper = load_damper(damper)
+    if exchange is None:
+        check_controller_path(controller)
     loop = plant_loop(profile, speed_km_per_h, damper, settings)
     controllers = open_controllers(controller, loop.vehicle.damper_count) if exchange is None else []
     try:

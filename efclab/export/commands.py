@@ -26,6 +26,100 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     export.add_argument("--fmu", metavar="OUT.fmu", help="FMI 2.0 co-simulation FMU to write")
     export.add_argument("--json", action="store_true", help="print what was written as JSON")
     export.set_defaults(handler=run_export)
+    _extend_evaluate(subparsers)
+
+
+def _extend_evaluate(subparsers: argparse._SubParsersAction) -> None:
+    """``efclab evaluate ... --controller EFC.toml|EFC.fmu``: the option lives here, not in simulate's verb,
+    because running an exported controller is export's layer (simulate must not import export)."""
+    evaluate = subparsers.choices.get("evaluate")
+    if evaluate is None:
+        return
+    evaluate.add_argument(
+        "--controller",
+        metavar="EFC.toml|EFC.fmu",
+        help="run the exported controller (a config, as its compiled C code, or an FMU) in the loop instead of "
+        "the in-graph strategies; prints its indices beside the in-graph run of the same strategy",
+    )
+    in_graph = evaluate.get_default("handler")
+
+    def handler(arguments: argparse.Namespace) -> int:
+        if arguments.controller:
+            return run_evaluate_exported(arguments)
+        return in_graph(arguments)
+
+    evaluate.set_defaults(handler=handler)
+
+
+def _controller_parameters(path) -> dict[str, float]:
+    """The strategy parameters an exported controller runs with (for the in-graph run beside it)."""
+    from pathlib import Path
+
+    from efclab.export.config import ControllerConfig
+
+    path = Path(path)
+    if path.suffix == ".fmu":
+        from fmpy import read_model_description
+
+        return {
+            variable.name: float(variable.start)
+            for variable in read_model_description(str(path)).modelVariables
+            if variable.causality == "parameter" and not variable.name.startswith("command_")
+        }
+    return dict(ControllerConfig.read(path).strategy.tunable_parameters())
+
+
+def run_evaluate_exported(arguments: argparse.Namespace) -> int:
+    from efclab.errors import check_range, check_seed
+    from efclab.export.closed_loop import run_exported_evaluation
+    from efclab.fileio import json_text
+    from efclab.simulate.conditions import check_condition
+    from efclab.simulate.damper_choice import describe_damper, load_damper
+    from efclab.simulate.evaluation_commands import MAXIMUM_DURATION_S, _settings
+    from efclab.simulate.full_vehicle_runs import run_evaluation
+
+    check_condition(arguments.profile, arguments.speed)
+    check_range(arguments.duration, "--duration", 0.0, MAXIMUM_DURATION_S, "s", low_open=True)
+    seed = check_seed(arguments.seed)
+    settings = _settings(arguments, arguments.duration)
+    damper = load_damper(arguments.damper)
+    exported, info = run_exported_evaluation(
+        arguments.profile, arguments.speed, arguments.controller, seed, damper, settings
+    )
+    strategy = exported.indices.strategy
+    parameters = {
+        name: value for name, value in _controller_parameters(arguments.controller).items() if name != "level"
+    }
+    in_graph = run_evaluation(arguments.profile, arguments.speed, strategy, parameters, seed, damper, settings)
+    names = ("sperling", "jerk_rms_m_per_s3", "deflection_rms_mm", "track_shift_force_max_kN")
+    difference = {
+        name: abs(exported.indices.index(name) - in_graph.indices.index(name)) / abs(in_graph.indices.index(name))
+        for name in names
+    }
+    if arguments.json:
+        payload = {
+            "controller": str(arguments.controller),
+            "exported": exported.indices.as_dict(),
+            "in_graph": in_graph.indices.as_dict(),
+            "relative_difference": difference,
+            "steps": info.steps,
+            "controller_seconds": info.controller_seconds,
+            "damper": describe_damper(damper),
+            "settings": settings.as_dict(),
+        }
+        print(json_text(payload, indent=2))
+        return 0
+    print(
+        f"{arguments.profile} wheel, {arguments.speed:g} km/h, seed {seed}, {settings.duration_s:g} s; "
+        f"exported {strategy} controller {arguments.controller} ({info.controller}) against the in-graph {strategy}"
+    )
+    print(f"{'index':<26}{'exported':>14}{'in-graph':>14}{'relative difference':>22}")
+    for name in names:
+        print(
+            f"{name:<26}{exported.indices.index(name):>14.6f}{in_graph.indices.index(name):>14.6f}"
+            f"{difference[name]:>22.2e}"
+        )
+    return 0
 
 
 def write_strategy_config(strategy_name: str, path: str, damper_file: str | None = None):

@@ -59,3 +59,27 @@ def test_a_transport_delay_changes_the_run_and_a_wrong_damper_kind_is_refused(se
         run_exported_evaluation("lm", 80.0, ideal, seed=1, settings=settings)
     with pytest.raises(InputError, match="config"):
         run_exported_evaluation("lm", 80.0, tmp_path / "missing.txt", seed=1, settings=settings)
+
+
+def test_evaluate_dispatches_to_the_exported_controller(tmp_path, capsys):
+    from efclab.cli import main
+
+    command = ["evaluate", "--profile", "lm", "--speed", "60", "--controller", str(tmp_path / "efc.mat")]
+    assert main(command) == 2
+    assert "give a controller config (.toml) or an FMU (.fmu)" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_evaluate_with_an_exported_controller_prints_both_runs(tmp_path, capsys):
+    import json
+
+    from efclab.cli import main
+
+    config = tmp_path / "add.toml"
+    assert main(["export", "--strategy", "add", "--write-config", str(config)]) == 0
+    capsys.readouterr()
+    command = ["evaluate", "--profile", "lm", "--speed", "60", "--duration", "5", "--controller", str(config)]
+    assert main([*command, "--json"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["exported"]["strategy"] == payload["in_graph"]["strategy"] == "add"
+    assert max(payload["relative_difference"].values()) <= 1e-9
