@@ -13,11 +13,11 @@ from typing import Any
 _EXPORTS = {
     "MissingResultsError": "efclab.reports.results",
     "ReportSummary": "efclab.reports.document",
-    "Section": "efclab.reports.document",
-    "SectionData": "efclab.reports.document",
+    "Section": "efclab.reports.pages",
+    "SectionData": "efclab.reports.pages",
     "available_sections": "efclab.reports.document",
     "build_report": "efclab.reports.document",
-    "register_section": "efclab.reports.document",
+    "register_section": "efclab.reports.pages",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -31,7 +31,8 @@ def blank_plot_page(tmp_path_factory):
     """A page laid out like a plot page, with labelled axes but no data: what an empty figure looks like."""
     import matplotlib
 
-    from efclab.reports.document import PageCollector, _write_pdf
+    from efclab.reports.document import _write_pdf
+    from efclab.reports.pages import PageCollector
     from efclab.reports.style import REPORT_STYLE
 
     path = tmp_path_factory.mktemp("blank") / "blank.pdf"
@@ -97,7 +98,8 @@ def test_band_table_shows_the_values_of_the_saved_results(tmp_path):
     # the ratio of the constants.
     import matplotlib
 
-    from efclab.reports.document import PageCollector, _write_pdf
+    from efclab.reports.document import _write_pdf
+    from efclab.reports.pages import PageCollector
     from efclab.reports.sections.sweep import _band_table_page
     from efclab.reports.style import REPORT_STYLE
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from efclab.reports.document import PageCollector, Section, SectionData, register_section
+from efclab.reports.pages import PageCollector, Section, SectionData, register_section
 from efclab.reports.results import (
     COMPARE_DELAY,
     COMPARE_INDICES,

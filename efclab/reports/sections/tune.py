@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from efclab.errors import InputError
-from efclab.reports.document import PageCollector, Section, SectionData, register_section
+from efclab.reports.pages import PageCollector, Section, SectionData, register_section
 from efclab.reports.results import (
     TUNE_CONFIG,
     TUNE_GRID,
