@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "efclab.models.commands",
     "efclab.tune.commands",
     "efclab.export.commands",
+    "efclab.rig.commands",
     "efclab.reports.commands",
     "efclab.pipeline",
 )
@@ -55,12 +56,21 @@ def _raise_terminated(signal_number: int, frame: object) -> None:
     raise Terminated()
 
 
+def install_signal_handlers() -> None:
+    """SIGTERM unwinds like Ctrl-C (:class:`Terminated`) instead of killing the process mid-write; a caller that
+    chose to ignore SIGTERM, or set its own handler, keeps it. Only from the main thread (where Python runs
+    signal handlers)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _raise_terminated)
+
+
 def main(argv: list[str] | None = None) -> int:
     import signal
 
-    # Unless the caller chose to ignore it: SIGTERM unwinds like Ctrl-C instead of killing the process mid-write.
-    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
-        signal.signal(signal.SIGTERM, _raise_terminated)
+    install_signal_handlers()
     try:
         status = _main(argv)
         sys.stdout.flush()  # inside the try: a closed pipe shows here, not in the interpreter's exit
@@ -81,6 +91,7 @@ def _main(argv: list[str] | None) -> int:
     logging.basicConfig(
         level=[logging.WARNING, logging.INFO, logging.DEBUG][min(arguments.verbose, 2)],
         format="%(levelname)s %(name)s: %(message)s",
+        force=True,  # on the sys.stderr of this call (callers that run several verbs in one process)
     )
     if not getattr(arguments, "handler", None):
         parser.print_help()

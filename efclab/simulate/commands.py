@@ -13,8 +13,16 @@ import argparse
 import math
 from pathlib import Path
 
-from efclab.errors import InputError
+from efclab.errors import InputError, check_range
 from efclab.progress import progress_bar
+
+# Upper bounds of the size-like options (what finishes: each frequency of each strategy is one simulation of
+# --settling-time plus the evaluated periods; the paper's sweep is 100 frequencies after 10 s).
+MAXIMUM_FREQUENCIES = 10_000
+MAXIMUM_BETAS = 50
+MAXIMUM_WORKERS = 64
+MAXIMUM_SETTLING_TIME_S = 600.0
+MAXIMUM_AMPLITUDE_MM = 100.0
 
 
 def _number_list(text: str, option: str) -> list[float]:
@@ -45,8 +53,11 @@ def _frequencies(text: str | None) -> tuple[float, ...] | None:
             raise InputError("--frequencies: give START:STOP:STEP in Hz with STEP > 0 and STOP >= START")
         start, stop, step = parts
         count = int(math.floor((stop - start) / step + 1e-9)) + 1
+        check_range(count, "--frequencies: the number of frequencies", 1, MAXIMUM_FREQUENCIES)
         return tuple(round(start + index * step, 10) for index in range(count))
-    return tuple(_number_list(text, "--frequencies"))
+    values = tuple(_number_list(text, "--frequencies"))
+    check_range(len(values), "--frequencies: the number of frequencies", 1, MAXIMUM_FREQUENCIES)
+    return values
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -133,9 +144,16 @@ def run_sweep_command(arguments: argparse.Namespace) -> int:
     betas = _number_list(arguments.beta_study, "--beta-study") if arguments.beta_study else None
     if betas is not None and any(value < 0 for value in betas):
         raise InputError("--beta-study: betas must be >= 0")
-    if arguments.workers < 1:
-        raise InputError(f"--workers must be at least 1, got {arguments.workers}")
+    if betas is not None:
+        check_range(len(betas), "--beta-study: the number of betas", 1, MAXIMUM_BETAS)
+    check_range(arguments.workers, "--workers", 1, MAXIMUM_WORKERS)
+    check_range(arguments.settling_time, "--settling-time", 0.0, MAXIMUM_SETTLING_TIME_S, "s", low_open=True)
+    check_range(arguments.amplitude_mm, "--amplitude-mm", 0.0, MAXIMUM_AMPLITUDE_MM, "mm", low_open=True)
     _check_outputs(arguments.out, arguments.plot)
+    if betas is not None:
+        from efclab.fileio import check_output_file
+
+        check_output_file(Path(arguments.out).parent / "beta_study.csv", "--out")
     parameters, damper, input_files = _models(arguments)
     options = {
         "amplitude_m": arguments.amplitude_mm * 1e-3,
