@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "efclab.tune.commands",
     "efclab.export.commands",
     "efclab.rig.commands",
+    "efclab.rig.commands",
     "efclab.reports.commands",
     "efclab.pipeline",
 )
