@@ -25,7 +25,6 @@ COMMAND_MODULES = (
     "efclab.tune.commands",
     "efclab.export.commands",
     "efclab.rig.commands",
-    "efclab.rig.commands",
     "efclab.reports.commands",
     "efclab.pipeline",
 )
