@@ -4,14 +4,14 @@ Both fit the same model (same law, parameterisation, bounds, data window, source
 compiled RK4 sample function) from the same data-based start:
 
 - efclab: IPOPT on the multiple-shooting NLP with a Gauss–Newton Hessian from CasADi derivatives, ``--starts``
-  starts (the identify default: 4);
+  starts (the identify default: 2), the default model (``--model``, default the choice of ``--model auto``);
 - reference: ``scipy.optimize.least_squares`` (trust-region reflective, bounds) on the single-shooting
   residuals, Jacobian by finite differences, one start.
 
 Prints the wall time (and the process's CPU time, less sensitive to other load on the machine) and the
 worst/mean in-sample fit % of each, and their ratio, measured in one run::
 
-    python benchmarks/bench_identify.py [--starts 4]
+    python benchmarks/bench_identify.py [--starts 2] [--model eq34-thinning]
 """
 
 from __future__ import annotations
@@ -28,7 +28,8 @@ def scipy_fit(problem, theta0: np.ndarray, max_evaluations: int) -> tuple[np.nda
     import casadi
     from scipy.optimize import least_squares
 
-    from efclab.identify.hysteresis_fit import _pack, _rest_state, moving_average_matrix
+    from efclab.identify.problem import pack, rest_state
+    from efclab.identify.smoothing import moving_average_matrix
 
     interval = problem.settings.shooting_interval
     evaluators = []
@@ -40,12 +41,12 @@ def scipy_fit(problem, theta0: np.ndarray, max_evaluations: int) -> tuple[np.nda
         matrix = moving_average_matrix(block.scored_rows, block.prepared.moving_average_samples, samples)
         measured = block.prepared.test.force_N[block.start + 1 + block.scored_rows]
         chain = problem.sample_function.mapaccum(samples)
-        evaluators.append((block, _rest_state(x[0]), motion, matrix, measured, chain, samples))
+        evaluators.append((block, rest_state(x[0]), motion, matrix, measured, chain, samples))
 
     def residuals(theta: np.ndarray) -> np.ndarray:
         parts = []
         for block, rest, motion, matrix, measured, chain, samples in evaluators:
-            packed = np.asarray(_pack(problem.law_map.parameters_at(theta, block.prepared.current_A)), float)
+            packed = np.asarray(pack(problem.law_map.parameters_at(theta, block.prepared.current_A)), float)
             _, forces = chain(rest, motion, np.tile(packed, (1, samples)))
             simulated = np.asarray(forces, dtype=float).ravel()
             if not np.all(np.isfinite(simulated)):
@@ -67,23 +68,22 @@ def scipy_fit(problem, theta0: np.ndarray, max_evaluations: int) -> tuple[np.nda
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--starts", type=int, default=4)
+    parser.add_argument("--starts", type=int, default=2)
+    parser.add_argument("--model", default=None, help="member of the model family (default: identify's default)")
     parser.add_argument("--scipy-evaluations", type=int, default=60)
     arguments = parser.parse_args()
 
-    from efclab.identify.hysteresis_fit import (
-        HysteresisFitSettings,
-        HysteresisProblem,
-        draw_starts,
-        prepare_test,
-        score_test,
-    )
     from efclab.identify.measurements import read_test_csv
-    from efclab.identify.pipeline import shipped_tests
+    from efclab.identify.multistart import draw_starts, law_model
+    from efclab.identify.parameterisation import HysteresisFitSettings, model_settings
+    from efclab.identify.pipeline import DEFAULT_MODEL, shipped_tests
+    from efclab.identify.problem import HysteresisProblem
+    from efclab.identify.scoring import prepare_test, score_model
 
     fit_paths, _, _ = shipped_tests()
     tests = [read_test_csv(path) for path in fit_paths]
-    settings = HysteresisFitSettings(starts=arguments.starts)
+    model = arguments.model or DEFAULT_MODEL
+    settings = model_settings(model, HysteresisFitSettings(starts=arguments.starts))
 
     began, cpu_began = time.perf_counter(), time.process_time()
     prepared = [prepare_test(test, settings.warm_up_s) for test in tests]
@@ -96,15 +96,15 @@ def main() -> None:
     results = [problem.solve(theta, k) for k, theta in enumerate(starts)]
     ipopt_s, ipopt_cpu_s = time.perf_counter() - began, time.process_time() - cpu_began
     best = min((r for r in results if np.isfinite(r.objective)), key=lambda r: (not r.success, r.objective))
-    ipopt_fits = [score_test(problem.law_map.law(best.theta), p, True).fit_percent for p in prepared]
+    ipopt_fits = [score_model(law_model(problem.law_map.law(best.theta)), t).fit_percent for t in tests]
 
     began = time.perf_counter()
     theta, evaluations = scipy_fit(problem, starts[0], arguments.scipy_evaluations)
     scipy_s = time.perf_counter() - began
-    scipy_fits = [score_test(problem.law_map.law(theta), p, True).fit_percent for p in prepared]
+    scipy_fits = [score_model(law_model(problem.law_map.law(theta)), t).fit_percent for t in tests]
 
     single = results[0].seconds
-    print(f"shipped 10 mm 1 Hz tests: {len(tests)} currents, {settings.fit_duration_s:g} s of each in the fit")
+    print(f"shipped sine tests: {len(tests)} tests, model {model}, {settings.fit_duration_s:g} s of each in the fit")
     print(f"setup (smoothing inverse, NLP build, cached compile): {setup_s:6.1f} s")
     print(
         f"IPOPT multiple shooting, {len(starts)} starts:  {ipopt_s:6.1f} s  (first start {single:.1f} s, "
@@ -120,7 +120,7 @@ def main() -> None:
     )
     print(f"time ratio SciPy one start / IPOPT one start: {scipy_s / single:.1f}")
     print(
-        f"joint fit with {len(starts)} starts incl. setup: {setup_s + ipopt_s:.1f} s wall (target < 60 s), "
+        f"joint fit with {len(starts)} starts in series incl. setup: {setup_s + ipopt_s:.1f} s wall, "
         f"{setup_cpu_s + ipopt_cpu_s:.1f} s CPU; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
     )
 

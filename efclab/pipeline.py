@@ -225,9 +225,9 @@ def _shipped_damper(context: RunContext) -> str:
     from efclab.fileio import write_text_atomic
     from efclab.identify.measurements import read_test_csv
     from efclab.identify.pipeline import shipped_tests
+    from efclab.identify.results import save_identification_results
     from efclab.layout import IDENTIFY_DAMPER
     from efclab.models.damper.mr_damper import default_damper_file, load_damper_file
-    from efclab.reports.identify_results import save_identification_results
 
     source = default_damper_file()
     fit_paths, validation_paths, step_paths = shipped_tests()

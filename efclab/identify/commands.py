@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
-# Starts of the Bouc-Wen fit: each is one IPOPT solve of up to --max-seconds-per-start (the shipped fit: 4).
+# Starts of the Bouc-Wen fit: each is one IPOPT solve of up to its iteration limit (the shipped fit: 2).
 MAXIMUM_STARTS = 64
 
 
@@ -35,10 +35,30 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     identify.add_argument("--out", required=True, metavar="damper.json", help="damper file to write")
     identify.add_argument("--plots", metavar="DIR", help="write figures (PNG) into DIR")
-    identify.add_argument("--starts", type=int, default=4, help="starts of the Bouc-Wen fit (default 4)")
+    identify.add_argument(
+        "--model",
+        default=None,
+        metavar="auto|NAME",
+        help="hysteresis model: auto (chosen by leave-one-series-out cross-validation over the fitted series) or "
+        "one of the family (eq34, eq34-thinning, eq34-polynomial, narrow-thinning); default: the "
+        "choice of auto on the shipped data",
+    )
+    identify.add_argument(
+        "--selection-from",
+        metavar="damper.json",
+        help="with --model auto: take the model and its cross-validation table from this damper file (made by "
+        "--model auto on the same sine tests, checked by their sha256) instead of cross-validating again",
+    )
+    identify.add_argument("--starts", type=int, default=2, help="starts of the Bouc-Wen fit (default 2)")
+    identify.add_argument(
+        "--workers", type=int, default=None, help="processes for the starts and fits (default: one per CPU)"
+    )
     identify.add_argument("--seed", type=int, default=2025, help="seed of the start points (default 2025)")
     identify.add_argument(
-        "--warm-up-s", type=float, default=1.0, help="seconds of each sine test simulated but not scored (1.0)"
+        "--warm-up-s",
+        type=float,
+        default=None,
+        help="seconds of each sine test simulated but not scored (default: one period of the test's sine)",
     )
     identify.add_argument(
         "--fit-duration-s",
@@ -47,24 +67,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="seconds of each sine test (after the warm-up) in the fit; 0: all of it (default 3.0)",
     )
     identify.add_argument("--force-scale", type=float, default=5.0, help="lab -> vehicle force factor (5)")
-    identify.add_argument(
-        "--max-seconds-per-start",
-        type=float,
-        default=20.0,
-        help="wall-time cap of one start of the Bouc-Wen fit, s (default %(default)g; a large value makes the "
-        "result independent of the machine's load, the iteration cap then stops a start)",
-    )
     identify.set_defaults(handler=_identify)
 
     validate = subparsers.add_parser(
         "validate",
         help="simulate an identified damper on tests and print fit %% and RMSE per test",
         description="Simulate the damper of damper.json (hysteresis and current lag) on each test's motion and "
-        "commanded current and compare with the measured force.",
+        "commanded current and compare with the measured force: fit %% and RMSE after the test's warm-up (one "
+        "period of a sine, the start-up stroke of a step test), and per |v| band.",
     )
     validate.add_argument("damper", metavar="damper.json")
     validate.add_argument("tests", nargs="+", metavar="TEST.csv")
-    validate.add_argument("--json", action="store_true", help='print {"tests": [...]} as JSON')
+    validate.add_argument("--json", action="store_true", help='print {"tests": [...]} as JSON (with the bands)')
     validate.set_defaults(handler=_validate)
 
 
@@ -116,19 +130,24 @@ def _convert(arguments: argparse.Namespace) -> int:
 def _identify(arguments: argparse.Namespace) -> int:
     from efclab.errors import InputError, check_range, check_seed
     from efclab.fileio import check_output_file, check_output_folder
-    from efclab.identify.hysteresis_fit import HysteresisFitSettings
     from efclab.identify.measurements import read_test_csv
-    from efclab.identify.pipeline import IdentificationSettings, identify_damper
+    from efclab.identify.parameterisation import MODEL_FAMILY, HysteresisFitSettings
+    from efclab.identify.pipeline import DEFAULT_MODEL, IdentificationSettings, identify_damper
+    from efclab.parallel import available_cpus
 
     check_range(arguments.starts, "--starts", 1, MAXIMUM_STARTS)
     check_seed(arguments.seed)
-    if not (math.isfinite(arguments.warm_up_s) and arguments.warm_up_s >= 0):
+    if arguments.warm_up_s is not None and not (math.isfinite(arguments.warm_up_s) and arguments.warm_up_s >= 0):
         raise InputError("--warm-up-s must be >= 0")
+    model = arguments.model or DEFAULT_MODEL
+    if model != "auto" and model not in MODEL_FAMILY:
+        raise InputError(f"--model {model}: unknown (expected auto or one of {', '.join(MODEL_FAMILY)})")
+    workers = available_cpus() if arguments.workers is None else arguments.workers
+    check_range(workers, "--workers", 1, 64)
     if not (math.isfinite(arguments.fit_duration_s) and arguments.fit_duration_s >= 0):
         raise InputError("--fit-duration-s must be >= 0")
     if not (math.isfinite(arguments.force_scale) and arguments.force_scale > 0):
         raise InputError("--force-scale must be positive")
-    check_range(arguments.max_seconds_per_start, "--max-seconds-per-start", 0.0, 86_400.0, "s", low_open=True)
     if arguments.sweeps == [] and (arguments.step or arguments.validate):
         raise InputError("identify: --step/--validate given without SWEEP.csv files to fit")
     # Outputs first: a fit of minutes must not end in an unwritable --out or --plots.
@@ -143,17 +162,25 @@ def _identify(arguments: argparse.Namespace) -> int:
             f"identify: the sine tests are all at {', '.join(f'{c:g} A' for c in currents) or 'a varying current'}; "
             "the current law and the inverse table need sine tests at two currents at least"
         )
+    if arguments.selection_from and model != "auto":
+        raise InputError("--selection-from goes with --model auto")
     settings = IdentificationSettings(
+        model=model,
         hysteresis=HysteresisFitSettings(
-            starts=arguments.starts,
-            warm_up_s=arguments.warm_up_s,
-            fit_duration_s=arguments.fit_duration_s or None,
-            max_seconds_per_start=arguments.max_seconds_per_start,
+            starts=arguments.starts, warm_up_s=arguments.warm_up_s, fit_duration_s=arguments.fit_duration_s or None
         ),
         force_scale=arguments.force_scale,
         seed=arguments.seed,
     )
-    result = identify_damper(arguments.sweeps, arguments.step, arguments.validate, settings, command="efclab identify")
+    result = identify_damper(
+        arguments.sweeps,
+        arguments.step,
+        arguments.validate,
+        settings,
+        command="efclab identify",
+        workers=workers,
+        selection_from=arguments.selection_from,
+    )
     result.write(output)
     if arguments.plots:
         from efclab.identify.plots import write_plots
@@ -163,9 +190,12 @@ def _identify(arguments: argparse.Namespace) -> int:
         step = math.isnan(figure.current_A)
         role = "lag fit" if step else ("fit" if figure.used_in_fit else "held out")
         current = "step" if step else f"{figure.current_A:g} A"
-        print(f"{figure.name:24s} {current:>7s} {role:9s} fit {figure.fit_percent:6.2f} %  RMSE {figure.rmse_N:7.1f} N")
+        print(_figure_line(figure.name, current, role, figure))
+    print(f"model: {result.selection['chosen']} ({result.selection['by']})")
     if result.lag is not None:
         print(f"lag: {result.lag.chosen.order} order, t90 = {result.model.lag.time_to_fraction_s(0.9) * 1e3:.1f} ms")
+    times = ", ".join(f"{name} {seconds:.1f} s" for name, seconds in result.seconds.items())
+    print(f"wall time ({workers} worker{'s' if workers > 1 else ''}): {times}")
     print(output)
     return 0
 
@@ -173,7 +203,7 @@ def _identify(arguments: argparse.Namespace) -> int:
 def _validate(arguments: argparse.Namespace) -> int:
     from efclab.fileio import json_text
     from efclab.identify.measurements import read_test_csv
-    from efclab.identify.validate import validate_damper, validation_json
+    from efclab.identify.scoring import FIT_DEFINITION, figures_json, validate_damper
     from efclab.models.damper.mr_damper import load_damper_file
 
     model = load_damper_file(arguments.damper)
@@ -181,9 +211,22 @@ def _validate(arguments: argparse.Namespace) -> int:
     check_tests_for_the_model(tests)
     figures = validate_damper(model, tests)
     if arguments.json:
-        print(json_text(validation_json(figures), indent=2))
+        print(json_text(figures_json(figures), indent=2))
         return 0
+    print(f"fit: {FIT_DEFINITION}")
     for figure in figures:
         current = "step" if math.isnan(figure.current_A) else f"{figure.current_A:g} A"
-        print(f"{figure.source:40s} {current:>7s} fit {figure.fit_percent:6.2f} %  RMSE {figure.rmse_N:7.1f} N")
+        print(_figure_line(figure.source, current, f"warm-up {figure.scored_from_s:.3g} s", figure))
     return 0
+
+
+def _figure_line(name: str, current: str, role: str, figure) -> str:
+    """One test's figures: whole test, then per |v| band (fit %, or '-' for a band of too few samples)."""
+    bands = "  ".join(
+        f"{band.lower_m_per_s:g}-{'' if math.isinf(band.upper_m_per_s) else f'{band.upper_m_per_s:g}'} m/s "
+        + ("-" if band.fit_percent is None else f"{band.fit_percent:.1f} %")
+        for band in figure.bands
+    )
+    return (
+        f"{name:40s} {current:>7s} {role:16s} fit {figure.fit_percent:6.2f} %  RMSE {figure.rmse_N:7.1f} N  | {bands}"
+    )

@@ -30,8 +30,8 @@ import numpy as np
 
 from efclab.backend import CASADI
 from efclab.errors import EfclabError, InputError
-from efclab.identify.hysteresis_fit import fit_percent, rmse
 from efclab.identify.measurements import DamperTest
+from efclab.identify.scoring import fit_percent, rmse
 from efclab.models.damper.mr_damper import (
     CurrentLag,
     CurrentLaw,

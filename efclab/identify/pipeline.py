@@ -6,19 +6,24 @@ The damper file (format ``efclab-mr-damper`` version 1, read by
     format, format_version
     model        hysteresis law (paper form, units in the keys), lag G(s), force_scale, command, inverse_table
     parameters   name -> {value, unit, standard_error, standard_error_autocorrelation_corrected, note}
+    model_selection  the chosen hysteresis model and why (the cross-validation table with --model auto)
     hysteresis_fit   settings, per-test fit % and RMSE (used in the fit or not), every start, correlations
     lag_fit      candidates (first, second, paper order) with fit %, chosen order and why, t90
     validation   the whole model (lag included) on every test, as ``efclab validate`` prints it
     physics      energy per cycle at each current, loop orientation, equivalent damping, stiffness
-    manifest     command, settings, seed, versions, input-file hashes
+    manifest     command, settings, seed, versions, input-file hashes (no clock time: same inputs, same bytes)
+
+Wall times are reported (:attr:`IdentificationResult.seconds`), never written into the file.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 import math
 import os
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,13 +32,15 @@ from typing import Any
 import numpy as np
 
 from efclab.errors import InputError
-from efclab.fileio import atomic_path, data_directory, manifest, write_json_atomic
-from efclab.identify.hysteresis_fit import HysteresisFitResult, HysteresisFitSettings, TestFit, fit_hysteresis
+from efclab.fileio import data_directory, manifest, write_json_atomic
 from efclab.identify.inverse import build_inverse_table
 from efclab.identify.lag_fit import LagFitResult, LagFitSettings, fit_lag
 from efclab.identify.measurements import DamperTest, read_test_csv
-from efclab.identify.synthetic import PAPER_LAG
-from efclab.identify.validate import model_measurement, validate_test
+from efclab.identify.multistart import HysteresisFitResult, fit_hysteresis
+from efclab.identify.parameterisation import HysteresisFitSettings, model_settings
+from efclab.identify.scoring import TestFit, first_scored_sample, model_measurement, score_model
+from efclab.identify.selection import select_model, selection_from_file, selection_given
+from efclab.identify.synthetic_tests import PAPER_LAG
 from efclab.models.damper.mr_damper import (
     DAMPER_FILE_FORMAT,
     DAMPER_FILE_VERSION,
@@ -46,9 +53,11 @@ LOGGER = logging.getLogger(__name__)
 
 SINE_FOLDER = "mr-damper-sine"
 STEP_FOLDER = "mr-damper-step"
-# The shipped split: fitted on the 10 mm 1 Hz tests, validated on the 5 mm 3 Hz tests.
-SHIPPED_FIT_PATTERN = "10mm1Hz*.csv"
-SHIPPED_VALIDATION_PATTERN = "5mm3Hz*.csv"
+# The shipped data: every sine series (10 mm 1 Hz and 5 mm 3 Hz) fitted; cross-validation holds each out in turn.
+SHIPPED_SINE_PATTERN = "*mm*Hz*.csv"
+# The model ``identify`` fits when none is named: the choice of ``--model auto`` on the shipped data
+# (docs/identify.md, the cross-validation table; data/damper/mr_damper.json records it).
+DEFAULT_MODEL = "eq34-thinning"
 PHYSICS_CURRENTS_A = (0.0, 0.25, 0.3, 0.5, 0.7, 0.75, 1.0)
 
 
@@ -58,7 +67,8 @@ class IdentificationSettings:
 
     Attributes
     ----------
-    hysteresis : settings of the joint Bouc–Wen fit
+    model : a member of the model family (``MODEL_FAMILY``) or "auto" (chosen by cross-validation)
+    hysteresis : settings of the joint Bouc–Wen fit (its model fields are set from ``model``)
     lag : settings of the lag fit
     force_scale : equivalent force-scaling factor lab -> vehicle (paper: 5)
     seed : seed of the generator that draws every start
@@ -66,6 +76,7 @@ class IdentificationSettings:
         reported (the fitted tests' 10 mm, 1 Hz)
     """
 
+    model: str = DEFAULT_MODEL
     hysteresis: HysteresisFitSettings = field(default_factory=HysteresisFitSettings)
     lag: LagFitSettings = field(default_factory=LagFitSettings)
     force_scale: float = 5.0
@@ -78,9 +89,12 @@ class IdentificationSettings:
             raise ValueError("IdentificationSettings.force_scale must be a finite positive number")
         if not (self.physics_amplitude_m > 0 and self.physics_frequency_Hz > 0):
             raise ValueError("IdentificationSettings: physics amplitude and frequency must be positive")
+        if self.model != "auto":
+            model_settings(self.model)  # raises ValueError for an unknown name
 
     def to_json(self) -> dict[str, Any]:
         return {
+            "model": self.model,
             "hysteresis": self.hysteresis.to_json(),
             "lag": self.lag.to_json(),
             "force_scale": self.force_scale,
@@ -91,28 +105,14 @@ class IdentificationSettings:
 
 
 def shipped_tests() -> tuple[list[Path], list[Path], list[Path]]:
-    """(sine tests to fit, sine tests to validate on, step tests) of the shipped data."""
+    """(sine tests to fit, sine tests to validate on, step tests) of the shipped data: every sine series is
+    fitted (none held out: the cross-validation table holds out each series in turn)."""
     folder = data_directory()
-    fit = sorted((folder / SINE_FOLDER).glob(SHIPPED_FIT_PATTERN))
-    validation = sorted((folder / SINE_FOLDER).glob(SHIPPED_VALIDATION_PATTERN))
+    fit = sorted((folder / SINE_FOLDER).glob(SHIPPED_SINE_PATTERN))
     steps = sorted((folder / STEP_FOLDER).glob("*.csv"))
     if not fit:
         raise InputError(f"{folder / SINE_FOLDER}: no shipped sine tests found")
-    return fit, validation, steps
-
-
-def series_of(test: DamperTest) -> str:
-    """Group name of a test: "10 mm 1 Hz" from its metadata, "step" for a step test, else its name."""
-    if not test.constant_current:
-        return "step"
-    amplitude = test.metadata.get("amplitude_m")
-    frequency = test.metadata.get("frequency_Hz")
-    if amplitude and frequency:
-        try:
-            return f"{float(amplitude) * 1e3:g} mm {float(frequency):g} Hz"
-        except ValueError:
-            pass
-    return test.name
+    return fit, [], steps
 
 
 @dataclass(frozen=True)
@@ -130,6 +130,8 @@ class IdentificationResult:
     step_tests: tuple[DamperTest, ...]
     input_files: tuple[str, ...]
     command: str = "efclab identify"
+    selection: dict[str, Any] = field(default_factory=dict)
+    seconds: dict[str, float] = field(default_factory=dict)  # wall time per stage, s (reported, not saved)
 
     def damper_document(self) -> dict[str, Any]:
         parameters = {
@@ -147,6 +149,7 @@ class IdentificationResult:
             "description": "MR damper identified by efclab identify: modified Bouc-Wen (Eq. 34) + lag G(s) (Eq. 35)",
             "model": self.model.to_json(),
             "parameters": parameters,
+            "model_selection": self.selection,
             "hysteresis_fit": _with_data_relative_files(self.hysteresis.to_json(), "tests"),
             "lag_fit": lag_json,
             "validation": [_with_data_relative_files(figure.to_json()) for figure in self.validation],
@@ -157,6 +160,9 @@ class IdentificationResult:
     def _manifest(self) -> dict[str, Any]:
         """The run's manifest; shipped inputs are named relative to the data folder ("data/...")."""
         record = manifest(self.command, self.settings.to_json(), list(self.input_files), self.settings.seed)
+        # the clock time and the argv (with its output path) would make two identical runs differ
+        record.pop("created_utc", None)
+        record.pop("argv", None)
         for entry in record["inputs"]:
             entry["file"] = data_relative(entry["file"])
         return record
@@ -167,66 +173,11 @@ class IdentificationResult:
         return Path(path)
 
     def write_report_files(self, folder: str | os.PathLike[str]) -> list[Path]:
-        """fit.csv, curves.csv, steps.csv and inverse_map.csv for the report (docs/results.md)."""
-        import pandas as pd
+        """The report's identify/ files (:mod:`efclab.identify.results`) for ``folder``, the identify/ folder."""
+        from efclab.identify.results import save_identification_results
 
-        folder = Path(folder)
-        written = []
-        used = {t.name for t in self.fit_tests}
-        fit_rows = [
-            {
-                "series": series_of(test),
-                "test": figure.name,
-                "current_A": test.mean_current_A if test.constant_current else float("nan"),
-                "used_in_fit": int(test.name in used),
-                "fit_percent": figure.fit_percent,
-                "rmse_N": figure.rmse_N,
-            }
-            for test, figure in zip(self._all_tests(), self.validation, strict=True)
-            if test.constant_current
-        ]
-        written.append(_write_csv(pd.DataFrame(fit_rows), folder / "fit.csv"))
-        curves, steps = [], []
-        for test in self._all_tests():
-            _, predicted = model_measurement(self.model, test)
-            if test.constant_current:
-                curves.append(
-                    pd.DataFrame(
-                        {
-                            "series": series_of(test),
-                            "test": test.name,
-                            "current_A": test.mean_current_A,
-                            "time_s": test.time_s,
-                            "displacement_m": test.displacement_m,
-                            "velocity_m_per_s": test.velocity_m_per_s,
-                            "force_measured_N": test.force_N,
-                            "force_model_N": predicted,
-                        }
-                    )
-                )
-            else:
-                steps.append(
-                    pd.DataFrame(
-                        {
-                            "test": test.name,
-                            "time_s": test.time_s,
-                            "current_command_A": test.current_A,
-                            "force_measured_N": test.force_N,
-                            "force_model_N": predicted,
-                        }
-                    )
-                )
-        written.append(_write_csv(pd.concat(curves, ignore_index=True), folder / "curves.csv"))
-        if steps:
-            written.append(_write_csv(pd.concat(steps, ignore_index=True), folder / "steps.csv"))
-        table = self.model.inverse_table
-        rows = [
-            {"velocity_m_per_s": v, "force_N": table.force_N[j][k], "current_A": i}
-            for j, i in enumerate(table.current_A)
-            for k, v in enumerate(table.velocity_m_per_s)
-        ]
-        written.append(_write_csv(pd.DataFrame(rows), folder / "inverse_map.csv"))
-        return written
+        fitted = [t.name for t in self.fit_tests]
+        return save_identification_results(Path(folder).parent, self.model, self._all_tests(), fitted)
 
     def _all_tests(self) -> list[DamperTest]:
         return [*self.fit_tests, *self.validation_tests, *self.step_tests]
@@ -244,12 +195,6 @@ def _with_data_relative_files(record: dict[str, Any], key: str | None = None) ->
     if key is not None:
         return {**record, key: [_with_data_relative_files(entry) for entry in record[key]]}
     return {**record, "file": data_relative(record["file"])} if record.get("file") else record
-
-
-def _write_csv(frame, path: Path) -> Path:
-    with atomic_path(path) as temporary:
-        frame.to_csv(temporary, index=False)
-    return path
 
 
 def physics_checks(model: MRDamperModel, tests: Sequence[DamperTest], settings: IdentificationSettings) -> dict:
@@ -301,12 +246,19 @@ def identify_damper(
     validation_files: Sequence[str | os.PathLike[str]] = (),
     settings: IdentificationSettings | None = None,
     command: str = "efclab identify",
+    workers: int = 1,
+    selection_from: str | os.PathLike[str] | None = None,
 ) -> IdentificationResult:
     """Identify the damper from sine tests (fitted), step tests (lag) and held-out tests (validation).
 
-    With no files at all, the shipped data is used: the 10 mm 1 Hz tests fitted, the 5 mm 3 Hz tests held out,
-    the synthetic step tests for the lag. Every file is read and validated before any fitting starts.
+    With no files at all, the shipped data is used: every sine series fitted, the synthetic step tests for the
+    lag. Every file is read and validated before any fitting starts. With ``settings.model == "auto"`` the model
+    is first chosen by leave-one-series-out cross-validation over the fitted series
+    (:mod:`efclab.identify.selection`). ``workers`` processes run the starts and the cross-validation's fits
+    (:func:`efclab.parallel.open_executor`; the result does not depend on it).
     """
+    from efclab.parallel import open_executor
+
     settings = settings or IdentificationSettings()
     if not sine_files and not step_files and not validation_files:
         fit_paths, validation_paths, step_paths = shipped_tests()
@@ -323,22 +275,49 @@ def identify_damper(
     for test in step_tests:
         if test.constant_current:
             raise InputError(f"{test.source}: current_A is constant: a step test needs a current step")
-    rng = np.random.default_rng(settings.seed)
-    LOGGER.info("hysteresis fit on %d tests (%d held out)", len(fit_tests), len(validation_tests))
-    hysteresis = fit_hysteresis(fit_tests, settings.hysteresis, rng, validation_tests)
+    for test in [*fit_tests, *validation_tests, *step_tests]:
+        prepare_check(test, settings.hysteresis.warm_up_s)
+    seconds: dict[str, float] = {}
+    began = time.perf_counter()
+    with contextlib.ExitStack() as stack:
+        executor = stack.enter_context(open_executor(workers)) if workers > 1 else None
+        if settings.model == "auto" and selection_from is not None:
+            selection = selection_from_file(str(selection_from), [str(p) for p in fit_paths])
+            model_name = selection["chosen"]
+        elif settings.model == "auto":
+            LOGGER.info("cross-validating the model family on %d tests", len(fit_tests))
+            chosen = select_model(fit_tests, settings.hysteresis, settings.seed, executor=executor)
+            selection = chosen.to_json()
+            model_name = chosen.chosen
+            seconds["cross_validation"] = chosen.seconds
+        else:
+            model_name = settings.model
+            selection = selection_given(model_name)
+        hysteresis_settings = model_settings(model_name, settings.hysteresis)
+        rng = np.random.default_rng(settings.seed)
+        LOGGER.info("hysteresis fit (%s) on %d tests (%d held out)", model_name, len(fit_tests), len(validation_tests))
+        began_fit = time.perf_counter()
+        hysteresis = fit_hysteresis(fit_tests, hysteresis_settings, rng, validation_tests, executor=executor)
+        seconds["hysteresis_fit"] = time.perf_counter() - began_fit
+    began_lag = time.perf_counter()
     lag_result = None
     lag = PAPER_LAG
     if step_tests:
         LOGGER.info("lag fit on %d step tests", len(step_tests))
         lag_result = fit_lag(hysteresis.law, step_tests, settings.lag, rng)
         lag = lag_result.lag
+    seconds["lag_fit"] = time.perf_counter() - began_lag
+    began_rest = time.perf_counter()
     model = MRDamperModel(law=hysteresis.law, lag=lag, force_scale=settings.force_scale)
     model = dataclasses.replace(model, inverse_table=build_inverse_table(model))
     used = {id(t) for t in fit_tests}
+    warm = settings.hysteresis.warm_up_s
     validation = []
     for test in [*fit_tests, *validation_tests, *step_tests]:
-        validation.append(validate_test(model, test, used_in_fit=id(test) in used))
+        validation.append(score_model(model, test, id(test) in used, warm if test.constant_current else None))
     physics = physics_checks(model, [*fit_tests, *validation_tests], settings)
+    seconds["inverse_validation_physics"] = time.perf_counter() - began_rest
+    seconds["total"] = time.perf_counter() - began
     return IdentificationResult(
         model=model,
         hysteresis=hysteresis,
@@ -351,4 +330,11 @@ def identify_damper(
         step_tests=tuple(step_tests),
         input_files=tuple(str(p) for p in [*fit_paths, *validation_paths, *step_paths]),
         command=command,
+        selection=selection,
+        seconds=seconds,
     )
+
+
+def prepare_check(test: DamperTest, warm_up_s: float | None) -> None:
+    """Refuse, before any fitting, a test shorter than its warm-up plus 20 samples (InputError, one line)."""
+    first_scored_sample(test, warm_up_s if test.constant_current else None)

@@ -10,8 +10,8 @@ import pytest
 from efclab.cli import main
 from efclab.fileio import data_directory
 from efclab.identify.measurements import write_test_csv
-from efclab.identify.synthetic import PAPER_LAG, StepTestDesign, sine_tests, step_tests
-from efclab.identify.validate import validate_damper
+from efclab.identify.scoring import validate_damper
+from efclab.identify.synthetic_tests import PAPER_LAG, StepTestDesign, sine_tests, step_tests
 from efclab.models.damper.mr_damper import default_damper_file, load_damper_file
 
 SINE = data_directory() / "mr-damper-sine"
@@ -42,14 +42,52 @@ def test_validate_prints_json_that_agrees_with_the_damper_file(capsys):
         assert row["rmse_N"] == pytest.approx(by_name[name]["rmse_N"], rel=1e-6)
 
 
-def test_identify_rejects_bad_input_with_exit_2_and_writes_nothing(tmp_path, capsys):
+def _sine_rows(samples: int, rate_Hz: float = 1000.0, frequency_Hz: float = 1.0) -> list[list[float]]:
+    time_s = np.arange(samples) / rate_Hz
+    x = 0.01 * np.sin(2 * np.pi * frequency_Hz * time_s)
+    return [[t, d, 300.0 * np.cos(2 * np.pi * frequency_Hz * t), 0.5] for t, d in zip(time_s, x, strict=True)]
+
+
+def _write_rows(path, rows) -> str:
+    lines = ["time_s,displacement_m,force_N,current_A"] + [",".join(f"{v:.9g}" for v in row) for row in rows]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    ("row", "column", "value", "message"),
+    [
+        (7, 2, "nan", "row 9, column force_N: nan is not a finite number"),
+        (5, 0, "0.001", "row 7, column time_s"),
+        (3, 3, "1.5", "row 5, column current_A: current 1.5 A outside"),
+    ],
+)
+def test_identify_rejects_bad_input_with_exit_2_and_writes_nothing(tmp_path, capsys, row, column, value, message):
+    rows = [[f"{v:.9g}" for v in r] for r in _sine_rows(3000)]
+    rows[row][column] = value
     bad = tmp_path / "bad.csv"
-    bad.write_text("time_s,displacement_m,force_N,current_A\n" + "0,0,0,0.5\n" * 20, encoding="utf-8")
+    bad.write_text(
+        "\n".join(["time_s,displacement_m,force_N,current_A"] + [",".join(r) for r in rows]) + "\n", encoding="utf-8"
+    )
     output = tmp_path / "damper.json"
     assert main(["identify", str(bad), "--out", str(output)]) == 2
-    message = capsys.readouterr().err.strip()
-    assert "\n" not in message and f"{bad}: row 3, column time_s" in message
+    printed = capsys.readouterr().err.strip()
+    assert "\n" not in printed and f"{bad}: {message}" in printed
     assert not output.exists()
+
+
+def test_validate_refuses_a_test_shorter_than_its_warm_up(tmp_path, capsys):
+    """The warm-up follows the test: one period of its sine. A 1 s test at 4 Hz is scored after 0.25 s; a test
+    of less than one period plus 20 samples is refused in one line."""
+    damper = str(default_damper_file())
+    short = _write_rows(tmp_path / "short.csv", _sine_rows(1010))  # 1 Hz: one period is 1000 samples
+    assert main(["validate", damper, short]) == 2
+    printed = capsys.readouterr().err.strip()
+    assert "\n" not in printed and "shorter than its warm-up (one period of the 1 Hz sine, 1 s) plus 20" in printed
+    fast = _write_rows(tmp_path / "fast.csv", _sine_rows(1000, frequency_Hz=4.0))
+    assert main(["validate", damper, fast, "--json"]) == 0
+    row = json.loads(capsys.readouterr().out)["tests"][0]
+    assert row["warm_up_s"] == pytest.approx(0.25, abs=2e-3) and "one period of the 4 Hz sine" in row["warm_up"]
 
 
 def test_validate_rejects_a_broken_damper_file(tmp_path, capsys):
@@ -75,10 +113,16 @@ def test_identify_end_to_end_on_synthetic_tests(tmp_path, capsys):
     ]
     output = tmp_path / "damper.json"
     arguments = ["identify", *paths, "--validate", *held_out, "--step", *steps, "--out", str(output)]
-    arguments += ["--starts", "1", "--warm-up-s", "0.5", "--fit-duration-s", "1.0", "--plots", str(tmp_path / "plots")]
-    assert main(arguments) == 0
+    arguments += ["--model", "narrow-thinning", "--starts", "1", "--fit-duration-s", "1.0", "--workers", "1"]
+    assert main([*arguments, "--plots", str(tmp_path / "plots")]) == 0
     printed = capsys.readouterr().out
-    assert "lag: second order" in printed and str(output) in printed
+    assert "lag: second order" in printed and str(output) in printed and "wall time" in printed
+    # same inputs and seed, same bytes, whether the starts run here or in worker processes
+    again = tmp_path / "again.json"
+    arguments[arguments.index(str(output))] = str(again)
+    arguments[arguments.index("--workers") + 1] = "2"
+    assert main(arguments) == 0
+    assert again.read_bytes() == output.read_bytes()
     damper = load_damper_file(output)
     document = json.loads(output.read_text(encoding="utf-8"))
     held = next(row for row in document["validation"] if row["test"] == "5mm3Hz0x75A")

@@ -6,9 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from efclab.identify.hysteresis_fit import HysteresisFitSettings, fit_hysteresis, fit_percent, simulate_law
 from efclab.identify.lag_fit import LagFitSettings, fit_lag
-from efclab.identify.synthetic import PAPER_LAG, StepTestDesign, sine_tests, step_tests
+from efclab.identify.multistart import fit_hysteresis, simulate_law
+from efclab.identify.parameterisation import HysteresisFitSettings
+from efclab.identify.scoring import fit_percent
+from efclab.identify.synthetic_tests import PAPER_LAG, StepTestDesign, sine_tests, step_tests
 from efclab.models.damper.mr_damper import CurrentLaw
 
 # A law of the identified kind (alpha quadratic, c0 exp-quadratic, c1 exp-linear in current, z_y ~ 0.1 mm,

@@ -13,8 +13,9 @@ import pytest
 
 from efclab.errors import EfclabError
 from efclab.identify.inverse import TABLE_VELOCITIES_M_PER_S, build_inverse_table
+from efclab.identify.parameterisation import MODEL_FAMILY, model_settings
 from efclab.identify.pipeline import IdentificationSettings
-from efclab.identify.synthetic import PAPER_LAG
+from efclab.identify.synthetic_tests import PAPER_LAG
 from efclab.models.damper.mr_damper import CurrentLaw, MRDamperModel
 
 # The adversarial monotone case: F_y nearly flat, c0 rising far faster than c1 (so c1/(c0e + c1) falls with
@@ -57,5 +58,7 @@ def test_a_law_whose_c0_turns_down_has_no_inverse_table():
 def test_the_run_identifies_with_the_constrained_law():
     """efclab run (full) builds IdentificationSettings(seed=...) and only changes the starts; --quick fits nothing
     and loads the shipped damper, whose table load_damper_file checks."""
-    hysteresis = IdentificationSettings(seed=1).hysteresis
-    assert hysteresis.monotone and hysteresis.thinning_degree == 0
+    settings = IdentificationSettings(seed=1)
+    # every model of the family keeps the law monotone, whichever --model auto chooses
+    assert all(model_settings(name, settings.hysteresis).monotone for name in MODEL_FAMILY)
+    assert model_settings(settings.model, settings.hysteresis).thinning_degree == 0

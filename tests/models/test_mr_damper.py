@@ -182,3 +182,57 @@ def test_unreadable_damper_files(tmp_path):
     bad.write_text("{not json", encoding="utf-8")
     with pytest.raises(InputError, match="not valid JSON"):
         load_damper_file(bad)
+
+
+def _law_with(**changes):
+    """The shipped law with some Eq. 34 terms changed (e.g. xi/gamma, n)."""
+    import dataclasses
+
+    return dataclasses.replace(load_damper_file(default_damper_file()).law, **changes)
+
+
+def test_the_general_exponent_at_two_agrees_with_the_exact_form():
+    """n = 2 is simulated as z|z|; the smoothed |z|^(n-1) z form at n -> 2 gives the same force."""
+    time_s = np.arange(2001) * 1e-3
+    x, v = 0.01 * np.sin(2 * np.pi * time_s), 0.01 * 2 * np.pi * np.cos(2 * np.pi * time_s)
+    current = np.full(time_s.size, 0.5)
+    exact, _ = simulate_force(MRDamperModel(law=_law_with(), lag=PAPER_LAG, force_scale=1.0), time_s, x, v, current)
+    law = _law_with(n=2.0 + 1e-9)
+    general, _ = simulate_force(MRDamperModel(law=law, lag=PAPER_LAG, force_scale=1.0), time_s, x, v, current)
+    np.testing.assert_allclose(general, exact, atol=1e-6 * np.max(np.abs(exact)))
+
+
+@pytest.mark.parametrize("exponent", [1.0, 1.5, 3.0])
+def test_any_exponent_has_finite_derivatives_at_rest(exponent):
+    damper = MRDamperModel(law=_law_with(n=exponent), lag=PAPER_LAG)
+    state = casadi.SX.sym("state", damper.state_size)
+    jacobian = casadi.Function("j", [state], [casadi.jacobian(damper.derivative(CASADI, state, 0.0, 0.05, 0.5), state)])
+    assert np.all(np.isfinite(np.asarray(jacobian(damper.initial_state()))))
+
+
+@pytest.mark.parametrize(("ratio", "exponent"), [(1.0, 2.0), (1.5, 2.0), (2.5, 1.0), (-0.5, 1.5)])
+def test_z_stays_within_the_yield_displacement_for_xi_over_gamma_above_minus_one(ratio, exponent):
+    """|z| <= z_y = (A/(gamma + xi))^(1/n) is invariant for gamma > 0, gamma + xi > 0, xi/gamma >= 1 included."""
+    gamma = 1.0 / (1e-4**exponent * (1.0 + ratio))
+    law = _law_with(gamma_per_m2=(gamma,), xi_per_m2=(ratio * gamma,), n=exponent)
+    time_s = np.arange(4001) * 5e-4
+    x, v = 0.01 * np.sin(2 * np.pi * time_s), 0.01 * 2 * np.pi * np.cos(2 * np.pi * time_s)
+    _, states = simulate_force(MRDamperModel(law=law, lag=PAPER_LAG), time_s, x, v, np.full(time_s.size, 1.0), 8)
+    assert np.max(np.abs(states[:, 0])) <= 1e-4 * (1 + 1e-6)
+    assert np.max(np.abs(states[:, 0])) > 0.99e-4  # it does reach the yield displacement
+
+
+def test_laws_outside_the_physical_range_are_refused():
+    with pytest.raises(ValueError, match="xi must exceed -gamma"):
+        _law_with(xi_per_m2=(-2e8,), gamma_per_m2=(1e8,))
+    with pytest.raises(ValueError, match="CurrentLaw.n"):
+        _law_with(n=0.5)
+
+
+def test_a_damper_file_with_another_exponent_reads_back(document):
+    changed = json.loads(json.dumps(document))
+    changed["model"]["hysteresis"]["n"] = 1.5
+    assert model_from_json(changed, "n15.json").law.n == 1.5
+    changed["model"]["hysteresis"]["n"] = 7
+    with pytest.raises(InputError, match="model.hysteresis.n"):
+        model_from_json(changed, "n7.json")

@@ -78,7 +78,7 @@ A_FIXED = 1.0
 
 @dataclass(frozen=True)
 class HysteresisParameters:
-    """Eq. 34's parameters at one current (numbers or CasADi symbols); A = 1 and n = 2 are fixed.
+    """Eq. 34's parameters at one current (numbers or CasADi symbols); A = 1 is fixed, n = 2 unless given.
 
     ``c0_thinning_s_per_m`` (b = 1/v_s) makes the post-yield viscous term shear-thinning: c0 is replaced by
     c0 / sqrt(1 + (b dx/dt)^2), so c0 dx/dt saturates at c0 v_s at high piston velocity (b = 0: Eq. 34 as is).

@@ -2,13 +2,17 @@
 
 The identified model lives in ``identify/damper.json`` (efclab.identify's schema). Drawing its loops needs the
 model force simulated on every test, which the report must not recompute; ``efclab run`` therefore saves it
-beside the damper file, from the identify library (docs/results.md):
+beside the damper file, from the identify library's one writer (efclab.identify.results, docs/results.md), with
+the figures of the one fit definition, so the report prints what ``efclab validate`` prints:
 
 - ``identify/fit.csv`` (required): ``series, test, current_A, used_in_fit, fit_percent, rmse_N`` -- one row per
   test; ``series`` groups tests of one amplitude and frequency (e.g. "10 mm 1 Hz"), ``used_in_fit`` is 1 for
   the tests the parameters were fitted on and 0 for validation tests;
 - ``identify/curves.csv`` (required): ``series, test, current_A, time_s, displacement_m, velocity_m_per_s,
   force_measured_N, force_model_N`` -- measured and simulated force of each sine test;
+- ``identify/bands.csv``: ``series, test, current_A, used_in_fit, velocity_low_m_per_s, velocity_high_m_per_s,
+  samples, fit_percent, rmse_N`` -- the same figures per |v| band (an open band's high end, and the figures of a
+  band with too few samples, empty);
 - ``identify/steps.csv``: ``test, time_s, current_command_A, force_measured_N, force_model_N`` -- current-step tests;
 - ``identify/inverse_map.csv``: ``velocity_m_per_s, force_N, current_A`` -- the inverse model's table (Eqs. 36-38);
 - ``identify/damper.json``: its ``parameters`` (name -> number, or -> {"value", "unit"}) are listed when present.
@@ -21,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from efclab.errors import InputError
-from efclab.reports.document import PageCollector, Section, SectionData, register_section
+from efclab.layout import IDENTIFY_BANDS
+from efclab.reports.pages import PageCollector, Section, SectionData, register_section
 from efclab.reports.results import (
     IDENTIFY_CURVES,
     IDENTIFY_DAMPER,
@@ -49,6 +54,17 @@ CURVE_COLUMNS = (
 )
 STEP_COLUMNS = ("test", "time_s", "current_command_A", "force_measured_N", "force_model_N")
 INVERSE_COLUMNS = ("velocity_m_per_s", "force_N", "current_A")
+BAND_COLUMNS = (
+    "series",
+    "test",
+    "current_A",
+    "used_in_fit",
+    "velocity_low_m_per_s",
+    "velocity_high_m_per_s",
+    "samples",
+    "fit_percent",
+    "rmse_N",
+)
 
 
 def load_identify(results_directory: Path) -> SectionData:
@@ -56,7 +72,8 @@ def load_identify(results_directory: Path) -> SectionData:
     fit = read_csv(
         fit_path,
         required=FIT_COLUMNS,
-        numeric=("current_A", "used_in_fit", "fit_percent", "rmse_N"),
+        numeric=("used_in_fit", "fit_percent", "rmse_N"),
+        optional_numeric=("current_A",),  # empty for a current-step test
         text=("series", "test"),
     )
     check_range(fit_path, fit, "current_A", lower=0.0, upper=1.0)
@@ -72,7 +89,26 @@ def load_identify(results_directory: Path) -> SectionData:
         raise InputError(f"{curves_path}: test '{unknown[0]}' has no row in {fit_path.name}")
     files = [fit_path, curves_path]
     notes = [f"{len(fit)} tests, {int(fit['used_in_fit'].sum())} in the fit"]
-    content = {"fit": fit, "curves": curves, "steps": None, "inverse": None, "parameters": None}
+    content = {"fit": fit, "curves": curves, "steps": None, "inverse": None, "parameters": None, "bands": None}
+    bands_path = results_directory / IDENTIFY_BANDS
+    if bands_path.exists():
+        bands = read_csv(
+            bands_path,
+            required=BAND_COLUMNS,
+            numeric=("used_in_fit", "velocity_low_m_per_s", "samples"),
+            optional_numeric=("current_A", "velocity_high_m_per_s", "fit_percent", "rmse_N"),
+            text=("series", "test"),
+        )
+        check_range(bands_path, bands, "velocity_low_m_per_s", lower=0.0)
+        check_range(bands_path, bands, "fit_percent", upper=100.0)
+        check_range(bands_path, bands, "rmse_N", lower=0.0)
+        unknown = sorted(set(bands["test"]) - set(fit["test"]))
+        if unknown:
+            raise InputError(f"{bands_path}: test '{unknown[0]}' has no row in {fit_path.name}")
+        content["bands"] = bands
+        files.append(bands_path)
+    else:
+        notes.append("bands.csv absent")
     steps_path = results_directory / IDENTIFY_STEPS
     if steps_path.exists():
         steps = read_csv(steps_path, required=STEP_COLUMNS, numeric=STEP_COLUMNS[1:], text=("test",))
@@ -158,6 +194,8 @@ def _current_colors(currents) -> dict[float, tuple]:
 def render_identify(data: SectionData, pages: PageCollector) -> None:
     content = data.content
     _fit_table_pages(content["fit"], content["parameters"], pages)
+    if content.get("bands") is not None:
+        _band_table_page(content["bands"], pages)
     curves = content["curves"]
     series_names = list(dict.fromkeys(curves["series"]))
     colors = _current_colors(curves["current_A"])
@@ -205,7 +243,7 @@ def _fit_table_pages(fit, parameters, pages: PageCollector) -> None:
             [
                 str(row["test"]),
                 str(row["series"]),
-                f"{row['current_A']:g}",
+                "step" if row["current_A"] != row["current_A"] else f"{row['current_A']:g}",
                 "fit" if row["used_in_fit"] >= 0.5 else "validation",
                 f"{row['fit_percent']:.1f}",
                 f"{row['rmse_N']:.0f}",
@@ -247,6 +285,50 @@ def _fit_table_pages(fit, parameters, pages: PageCollector) -> None:
             font_size=8,
             row_height=min(0.05, 0.9 / (len(shown) + 1)),
         )
+
+
+def _band_label(low: float, high: float) -> str:
+    return f"|v| ≥ {low:g}" if high != high else f"{low:g} ≤ |v| < {high:g}"
+
+
+def _band_table_page(bands, pages: PageCollector) -> None:
+    """Fit % and RMSE per test and |v| band (m/s), as ``efclab validate --json`` gives them."""
+    lows = sorted(set(float(v) for v in bands["velocity_low_m_per_s"]))
+    # the band's high end as recorded (NaN: open band)
+    keys = [(low, float(bands[bands["velocity_low_m_per_s"] == low]["velocity_high_m_per_s"].iloc[0])) for low in lows]
+    rows = []
+    ordered = bands.sort_values(["used_in_fit", "series", "current_A"], ascending=[False, True, True], kind="stable")
+    for test in dict.fromkeys(ordered["test"]):
+        selected = ordered[ordered["test"] == test]
+        first = selected.iloc[0]
+        current = "" if first["current_A"] != first["current_A"] else f"{first['current_A']:g}"
+        row = [str(test), str(first["series"]), current]
+        for low, _ in keys:
+            match = selected[(selected["velocity_low_m_per_s"] == low)]
+            value = match.iloc[0] if len(match) else None
+            if value is None or value["fit_percent"] != value["fit_percent"]:
+                row.append("–")
+            else:
+                row.append(f"{value['fit_percent']:.1f} / {value['rmse_N']:.0f}")
+        rows.append(row)
+    figure = pages.new_page(
+        "Damper identification: fit per velocity band",
+        "fit % / RMSE in N of the scored samples in each |v| band (m/s; –: fewer than 20 samples); "
+        "the low band is where the vehicle's damper spends most of its time",
+        constrained=False,
+    )
+    left, bottom, width, height = CONTENT_RECT
+    shown = rows[:24]
+    draw_table(
+        figure.add_axes((left, bottom, width, height)),
+        Table(
+            columns=["Test", "Series", "Current / A", *(_band_label(low, high) for low, high in keys)],
+            rows=shown,
+            column_weights=[1.6, 1.1, 0.8, *([1.1] * len(keys))],
+        ),
+        font_size=8.5,
+        row_height=min(0.06, 0.95 / (len(shown) + 1)),
+    )
 
 
 def _residual_page(curves, colors, pages: PageCollector) -> None:

@@ -6,7 +6,7 @@ moving the piston at a constant 0.1 m/s while the commanded current steps 0 -> 1
 (step-down), sampled at 2 kHz, with measurement noise. Every file says ``# synthetic: true`` and the true
 values are written beside the data (``truth.json``). Regenerate with::
 
-    python -m efclab.identify.synthetic --damper HYSTERESIS.json --out data/mr-damper-step --seed 2025
+    python -m efclab.identify.synthetic_tests --damper HYSTERESIS.json --out data/mr-damper-step --seed 2025
 
 where HYSTERESIS.json is a damper file whose hysteresis law is taken as the truth (the lag is the paper's).
 """
@@ -126,7 +126,7 @@ def step_tests(
     for name, before, after in (("step_up_0A_to_1A", 0.0, 1.0), ("step_down_1A_to_0A", 1.0, 0.0)):
         command = np.where(time_s < design.step_time_s - 1e-12, before, after)
         metadata = {
-            "generator": "efclab.identify.synthetic (see SOURCE.md beside this file)",
+            "generator": "efclab.identify.synthetic_tests (see SOURCE.md beside this file)",
             "truth": "truth.json",
             "step_time_s": f"{design.step_time_s:g}",
             "speed_m_per_s": f"{design.speed_m_per_s:g}",
@@ -192,7 +192,7 @@ def truth_document(law: CurrentLaw, lag: CurrentLag, design: StepTestDesign, see
 SOURCE_TEXT = """# Synthetic MR damper current-step tests (simulated, not measured)
 
 No public current-step data exists for the damper of data/mr-damper-sine/, so these two tests are
-**synthetic**: simulated by `efclab.identify.synthetic` (the generator is in the repository) from
+**synthetic**: simulated by `efclab.identify.synthetic_tests` (the generator is in the repository) from
 
 - the modified Bouc–Wen hysteresis identified from the shipped sine tests (law in `truth.json`);
 - the paper's current-to-force lag G(s), Eq. 35: T_p1 = 0.003433745 s, T_p2 = 0.0097444 s,
@@ -204,7 +204,7 @@ No public current-step data exists for the damper of data/mr-damper-sine/, so th
 Every file carries `# synthetic: true`. `truth.json` holds the true model, the lag's time to 90 % and the
 design; the seed is {seed}. Regenerate:
 
-    python -m efclab.identify.synthetic --damper HYSTERESIS.json --out data/mr-damper-step --seed {seed}
+    python -m efclab.identify.synthetic_tests --damper HYSTERESIS.json --out data/mr-damper-step --seed {seed}
 
 Licence: derived from the MIT-licensed measurements of data/mr-damper-sine/ (LICENSE beside this file).
 """
@@ -237,7 +237,9 @@ def main(argv: list[str] | None = None) -> int:
     from efclab.errors import InputError
     from efclab.models.damper.mr_damper import load_damper_file
 
-    parser = argparse.ArgumentParser(prog="python -m efclab.identify.synthetic", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m efclab.identify.synthetic_tests", description=__doc__.splitlines()[0]
+    )
     parser.add_argument("--damper", required=True, help="damper JSON whose hysteresis law is the truth")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--seed", type=int, default=2025)

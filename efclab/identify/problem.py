@@ -1,0 +1,324 @@
+"""The hysteresis fit's NLP: multiple shooting over prepared tests, built once, solved from many starts (CasADi +
+IPOPT).
+
+- decision variables, all of order one: the law's parameters in normalised coordinates
+  (:class:`~efclab.identify.parameterisation.LawParameterisation`) and the states (z/z_y, y/10 mm) at a
+  shooting node every ``shooting_interval`` samples of every test;
+- one compiled CasADi function advances one sample (RK4 of :func:`efclab.models.damper.mr_damper.rk4_over_sample`,
+  ``substeps`` per sample, motion interpolated linearly within the sample; generated to C with its Jacobian and
+  cached); chained over each interval, continuity constraints join the intervals;
+- the measurement model: the force simulated on the test's *unsmoothed* motion is passed through the source's
+  moving average when the test says it was smoothed (:mod:`efclab.identify.scoring`);
+- objective: sum over tests of ||F_model - F_measured||^2 / ||F_measured - mean||^2 after the warm-up, so that
+  every test weighs the same in fit-% terms; Gauss–Newton Hessian; a start stops on IPOPT's iteration limit or
+  tolerances only (never on wall time: the result must not depend on the machine's load).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from efclab.backend import CASADI
+from efclab.errors import InputError
+from efclab.identify.parameterisation import HysteresisFitSettings, LawParameterisation, Scales
+from efclab.identify.scoring import PreparedTest
+from efclab.identify.smoothing import moving_average_matrix
+from efclab.models.damper.mr_damper import HysteresisParameters, hysteresis_force, hysteresis_rates, rk4_over_sample
+
+LOGGER = logging.getLogger(__name__)
+
+# Damping on the y nodes and on theta in the Gauss-Newton Hessian (see HysteresisProblem), relative to the
+# objective: it regularises directions the residuals do not see (y with k0 = 0, kf with f = 0) and moves no
+# optimum (the objective is unchanged).
+NODE_DAMPING = 1e-7
+THETA_DAMPING = 1e-9
+# The node states are (z / z_y, y / Y): z relative to the yield displacement z_y = 1/sqrt(gamma + xi) of the
+# parameters at hand (so |z/z_y| <= 1 on the hysteresis, whatever theta), y relative to a fixed Y = 10 mm.
+# Fixed numbers, so that the compiled sample function does not depend on the data.
+INTERNAL_DISPLACEMENT_SCALE_M = 1.0e-2
+_PLACEHOLDER = "efclab_compiled_function"  # codegen.PLACEHOLDER_NAME: compile_external renames it and its jac_
+
+
+# alpha, gamma, xi, c0, c1, k0, k1, f, kf, c0_thinning, n
+PACKED_PARAMETERS = 11
+
+
+def _sample_function(substeps: int, sample_time_s: float, free_exponent: bool):
+    """casadi.Function (scaled state, [x0, x1, v0, v1], parameters [11]) -> (scaled next state, force there).
+
+    RK4 with ``substeps`` steps per sample, the motion interpolated linearly within the sample. With
+    ``free_exponent`` the exponent n is the last parameter (|z| smoothed); else n = 2 exactly (z|z|).
+    """
+    import casadi
+
+    state_scaled = casadi.SX.sym("state", 2)
+    motion = casadi.SX.sym("motion", 4)
+    packed = casadi.SX.sym("parameters", PACKED_PARAMETERS)
+    exponent = packed[10] if free_exponent else 2.0
+    p = HysteresisParameters(*(packed[k] for k in range(10)), n=exponent)
+    yield_displacement = (p.gamma_per_m2 + p.xi_per_m2) ** (-1.0 / exponent)
+    scale = casadi.vertcat(yield_displacement, INTERNAL_DISPLACEMENT_SCALE_M)
+    x0, x1, v0, v1 = (motion[j] for j in range(4))
+
+    def rate(s, fraction):
+        x, v = x0 + (x1 - x0) * fraction, v0 + (v1 - v0) * fraction
+        return casadi.vertcat(*hysteresis_rates(CASADI, s[0], s[1], x, v, p))
+
+    s = rk4_over_sample(rate, state_scaled * scale, sample_time_s, substeps)
+    force = hysteresis_force(CASADI, s[0], s[1], x1, v1, p)
+    return casadi.Function(_PLACEHOLDER, [state_scaled, motion, packed], [s / scale, force])
+
+
+@functools.lru_cache(maxsize=8)
+def sample_function(substeps: int, sample_time_s: float, compiled: bool = True, free_exponent: bool = False):
+    """The sample function, compiled to native code together with its Jacobian (cached on disk by a hash of
+    the code), so that CasADi's derivatives of its chains cost one compiled Jacobian per sample. Falls back to
+    CasADi's virtual machine (several times slower) when no C compiler works."""
+
+    function = _sample_function(substeps, sample_time_s, free_exponent)
+    if not compiled:
+        return function
+    from efclab.codegen import CompilerSettings, compile_external
+
+    # -O2: the sample function is small and compiled once per (substeps, sample time); -O3 buys nothing here.
+    external = compile_external([function, function.jacobian()], CompilerSettings(flags=("-O2",)), "efclab_identify")
+    if external is None:
+        LOGGER.warning("compiling the Bouc-Wen sample function failed, using CasADi's virtual machine")
+        return function
+    return external
+
+
+def rest_state(displacement_m: float) -> np.ndarray:
+    return np.array([0.0, displacement_m / INTERNAL_DISPLACEMENT_SCALE_M])
+
+
+def pack(p: HysteresisParameters):
+    import casadi
+
+    return casadi.vertcat(
+        p.alpha_N_per_m,
+        p.gamma_per_m2,
+        p.xi_per_m2,
+        p.c0_Ns_per_m,
+        p.c1_Ns_per_m,
+        p.k0_N_per_m,
+        p.k1_N_per_m,
+        p.f_N,
+        p.kf_per_m,
+        p.c0_thinning_s_per_m,
+        p.n,
+    )
+
+
+@dataclass
+class TestBlock:
+    prepared: PreparedTest
+    start: int  # first simulated sample
+    intervals: int
+    node_offset: int  # offset of the node states in the decision vector
+    scored_rows: np.ndarray  # indices (relative to start) of the scored samples
+    weight: float  # 1/||F_scored - mean||
+
+
+@dataclass(frozen=True)
+class StartResult:
+    """One start of the fit: where it began, where it ended, and how."""
+
+    start_index: int
+    theta_initial: np.ndarray
+    theta: np.ndarray
+    objective: float
+    status: str
+    iterations: int
+    seconds: float
+    success: bool
+    variables: np.ndarray | None = None  # the whole decision vector at the end (theta and node states)
+
+
+class HysteresisProblem:
+    """The multiple-shooting NLP over a set of prepared sine tests, built once, solved from many starts."""
+
+    def __init__(self, tests: Sequence[PreparedTest], settings: HysteresisFitSettings):
+        import casadi
+
+        if not tests:
+            raise InputError("identify: no sine tests to fit")
+        sample_times = {round(p.test.sample_time_s, 12) for p in tests}
+        if len(sample_times) != 1:
+            raise InputError(
+                "identify: the sine tests of one fit must share a sampling interval (found "
+                + ", ".join(f"{t:g} s" for t in sorted(sample_times))
+                + ")"
+            )
+        self.tests = list(tests)
+        self.settings = settings
+        self.sample_time_s = sample_times.pop()
+        scales = Scales(
+            force_N=max(float(np.max(np.abs(p.test.force_N))) for p in tests),
+            velocity_m_per_s=max(float(np.max(np.abs(p.velocity_m_per_s))) for p in tests),
+            displacement_m=max(float(np.max(np.abs(p.displacement_m))) for p in tests),
+        )
+        self.scales = scales
+        self.law_map = LawParameterisation(settings, scales)
+        interval = settings.shooting_interval
+        self.sample_function = sample_function(
+            settings.substeps, self.sample_time_s, settings.compiled, settings.fit_exponent
+        )
+        chain = self.sample_function.mapaccum(interval)
+
+        theta = casadi.MX.sym("theta", self.law_map.size)
+        variables = [theta]
+        lower_theta, upper_theta = self.law_map.bounds()
+        lower, upper = [lower_theta], [upper_theta]
+        constraints = []
+        residuals = []
+        offset = self.law_map.size
+        self.blocks: list[TestBlock] = []
+        for prepared in tests:
+            samples = prepared.test.sample_count
+            start = max(0, prepared.first_scored - (prepared.moving_average_samples - 1) - 20)
+            end = samples
+            if settings.fit_duration_s is not None:
+                end = min(samples, prepared.first_scored + int(round(settings.fit_duration_s / self.sample_time_s)))
+            intervals = (end - 1 - start) // interval
+            if intervals < 1:
+                raise InputError(f"{prepared.test.source or prepared.test.name}: too short for one shooting interval")
+            end = start + intervals * interval + 1
+            x = prepared.displacement_m[start:end]
+            v = prepared.velocity_m_per_s[start:end]
+            motion = np.vstack([x[:-1], x[1:], v[:-1], v[1:]])
+            nodes = casadi.MX.sym(f"nodes_{len(self.blocks)}", 2, intervals + 1)
+            variables.append(casadi.vec(nodes))
+            # z/z_y stays within +-1 on the hysteresis; y/Y within the stroke (plus the drift allowed by k0 = 0)
+            lower.append(np.tile([-1.5, -20.0], intervals + 1))
+            upper.append(np.tile([1.5, 20.0], intervals + 1))
+            packed = pack(self.law_map.parameters_at(theta, prepared.current_A))
+            end_states, forces = [], []
+            for m in range(intervals):
+                states_m, forces_m = chain(
+                    nodes[:, m], motion[:, m * interval : (m + 1) * interval], casadi.repmat(packed, 1, interval)
+                )
+                end_states.append(states_m[:, -1])
+                forces.append(forces_m)
+            constraints.append(casadi.vec(casadi.horzcat(*end_states) - nodes[:, 1:]))
+            forces = casadi.horzcat(*forces)
+            # forces at samples start+1 .. end-1; the simulated force at `start` itself is not needed
+            simulated = casadi.reshape(forces, intervals * interval, 1)
+            relative_rows = np.arange(prepared.first_scored, end) - (start + 1)
+            relative_rows = relative_rows[relative_rows >= prepared.moving_average_samples - 1]
+            measured = prepared.test.force_N[start + 1 + relative_rows]
+            weight = 1.0 / float(np.linalg.norm(measured - measured.mean()))
+            matrix = moving_average_matrix(relative_rows, prepared.moving_average_samples, intervals * interval)
+            predicted = casadi.mtimes(casadi.DM(matrix.tocsc()), simulated)
+            residuals.append(weight * (predicted - measured))
+            self.blocks.append(TestBlock(prepared, start, intervals, offset, relative_rows, weight))
+            offset += 2 * (intervals + 1)
+        self.variable_count = offset
+        self.lower = np.concatenate(lower)
+        self.upper = np.concatenate(upper)
+        w = casadi.vertcat(*variables)
+        residual = casadi.vertcat(*residuals)
+        objective = casadi.sumsqr(residual)
+        continuity_count = int(sum(c.shape[0] for c in constraints))
+        if settings.monotone:
+            constraints.append(self.law_map.slopes(theta))
+        self.lower_constraints = np.zeros(int(sum(c.shape[0] for c in constraints)))
+        self.upper_constraints = np.zeros_like(self.lower_constraints)
+        self.upper_constraints[continuity_count:] = np.inf
+        nlp = {"x": w, "f": objective, "g": casadi.vertcat(*constraints)}
+        # Gauss-Newton Hessian 2 J^T J of the objective, the constraints' curvature left out: far cheaper than
+        # the exact second derivatives of every RK4 step, and as good near a small-residual optimum.
+        objective_weight = casadi.MX.sym("objective_weight")
+        multipliers = casadi.MX.sym("multipliers", nlp["g"].shape[0])
+        parameters = casadi.MX.sym("parameters", 0)
+        jacobian = casadi.jacobian(residual, w)
+        # With k0 = 0 the internal displacement y does not act on the force: a common shift of a test's y nodes
+        # is then free. A tiny damping on those nodes keeps the Hessian regular without moving the optimum.
+        damping = np.zeros(offset)
+        damping[: self.law_map.size] = THETA_DAMPING
+        for block in self.blocks:
+            damping[block.node_offset + 1 : block.node_offset + 2 * (block.intervals + 1) : 2] = NODE_DAMPING
+        gauss_newton = casadi.Function(
+            "gauss_newton_hessian",
+            [w, parameters, objective_weight, multipliers],
+            [
+                casadi.triu(
+                    2.0 * objective_weight * (casadi.mtimes(jacobian.T, jacobian) + casadi.diag(casadi.DM(damping)))
+                )
+            ],
+            ["x", "p", "lam_f", "lam_g"],
+            ["triu_hess_gamma_x_x"],
+        )
+        options = {
+            "hess_lag": gauss_newton,
+            "show_eval_warnings": False,
+            "ipopt.print_level": 0,
+            "print_time": False,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": settings.max_iterations,
+            "ipopt.tol": 1e-8,
+            "ipopt.acceptable_tol": 1e-4,
+            "ipopt.acceptable_iter": 3,
+            "ipopt.acceptable_obj_change_tol": 1e-6,
+            "ipopt.mu_strategy": "adaptive",
+        }
+        self.solver = casadi.nlpsol("bouc_wen_fit", "ipopt", nlp, options)
+
+    def initial_variables(self, theta: np.ndarray) -> np.ndarray:
+        """Decision vector for theta with the node states from a simulation from rest (feasible start)."""
+        w = np.zeros(self.variable_count)
+        w[: theta.size] = theta
+        for block in self.blocks:
+            states = self._simulate_nodes(theta, block)
+            w[block.node_offset : block.node_offset + states.size] = states.T.ravel()
+        return w
+
+    def _simulate_nodes(self, theta: np.ndarray, block: TestBlock) -> np.ndarray:
+        interval = self.settings.shooting_interval
+        prepared = block.prepared
+        packed = np.asarray(pack(self.law_map.parameters_at(theta, prepared.current_A)), dtype=float).ravel()
+        samples = block.intervals * interval
+        x = prepared.displacement_m[block.start : block.start + samples + 1]
+        v = prepared.velocity_m_per_s[block.start : block.start + samples + 1]
+        motion = np.vstack([x[:-1], x[1:], v[:-1], v[1:]])
+        chain = self.sample_function.mapaccum(samples)
+        states, _ = chain(rest_state(x[0]), motion, np.tile(packed[:, None], (1, samples)))
+        states = np.column_stack([rest_state(x[0]), np.asarray(states, dtype=float)])[:, ::interval]
+        if not np.all(np.isfinite(states)):
+            states = np.column_stack([rest_state(x[m * interval]) for m in range(block.intervals + 1)])
+        return states
+
+    def solve(self, theta_initial: np.ndarray, start_index: int) -> StartResult:
+        began = time.perf_counter()
+        lower, upper = self.lower, self.upper
+        theta_initial = np.clip(theta_initial, lower[: theta_initial.size] + 1e-6, upper[: theta_initial.size] - 1e-6)
+        try:
+            w0 = self.initial_variables(theta_initial)
+            solution = self.solver(x0=w0, lbx=lower, ubx=upper, lbg=self.lower_constraints, ubg=self.upper_constraints)
+            stats = self.solver.stats()
+            theta = np.asarray(solution["x"], dtype=float).ravel()[: self.law_map.size]
+            objective = float(solution["f"])
+            status = str(stats.get("return_status", "unknown"))
+            success = bool(stats.get("success", False)) or status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+            iterations = int(stats.get("iter_count", -1))
+            variables = np.asarray(solution["x"], dtype=float).ravel()
+        except RuntimeError as error:  # IPOPT failures are values, not fatal: the next start may do better
+            LOGGER.info("start %d failed: %s", start_index, error)
+            theta, objective, status, success, iterations = theta_initial, math.inf, f"error: {error}", False, -1
+            variables = None
+        if not math.isfinite(objective):
+            success = False
+        seconds = time.perf_counter() - began
+        LOGGER.info(
+            "start %d: %s, objective %.4g, %d iterations, %.1f s", start_index, status, objective, iterations, seconds
+        )
+        return StartResult(
+            start_index, theta_initial, theta, objective, status, iterations, seconds, success, variables
+        )

@@ -1,0 +1,113 @@
+"""Standard errors of the hysteresis fit's physical parameters from the Gauss–Newton Hessian of the
+single-shooting residuals (the initial states as nuisance parameters), also corrected for the residuals'
+autocorrelation, and the correlations worth a warning."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from efclab.identify.problem import HysteresisProblem, pack, rest_state
+from efclab.identify.smoothing import moving_average_matrix
+
+
+def standard_errors(
+    problem: HysteresisProblem, theta: np.ndarray, variables: np.ndarray | None = None
+) -> tuple[list[dict[str, Any]], list[str]]:
+    """Standard errors of the physical parameters from the Gauss–Newton Hessian J^T J of the weighted residuals.
+
+    J is the sensitivity of the single-shooting residuals to theta and to each test's initial state (nuisance
+    parameters, marginalised). sigma^2 = ||r||^2/(n - p). The residuals of a model fit are correlated in time;
+    the corrected figure inflates the error by sqrt(n/n_eff), n_eff = n (1 - rho)/(1 + rho) with rho the
+    residuals' lag-one autocorrelation. Parameters at a bound get no error (the Hessian does not describe them).
+    """
+    import casadi
+
+    law_map = problem.law_map
+    interval = problem.settings.shooting_interval
+    theta_symbol = casadi.MX.sym("theta", law_map.size)
+    jacobians, residual_blocks = [], []
+    for block in problem.blocks:
+        initial = casadi.MX.sym("initial", 2)
+        packed = pack(law_map.parameters_at(theta_symbol, block.prepared.current_A))
+        samples = block.intervals * interval
+        x = block.prepared.displacement_m[block.start : block.start + samples + 1]
+        v = block.prepared.velocity_m_per_s[block.start : block.start + samples + 1]
+        motion = np.vstack([x[:-1], x[1:], v[:-1], v[1:]])
+        chain = problem.sample_function.mapaccum(samples)
+        _, forces = chain(initial, motion, casadi.repmat(packed, 1, samples))
+        simulated = casadi.reshape(forces, samples, 1)
+        matrix = moving_average_matrix(block.scored_rows, block.prepared.moving_average_samples, samples)
+        measured = block.prepared.test.force_N[block.start + 1 + block.scored_rows]
+        residual = block.weight * (casadi.mtimes(casadi.DM(matrix.tocsc()), simulated) - measured)
+        function = casadi.Function(
+            "residual",
+            [theta_symbol, initial],
+            [residual, casadi.jacobian(residual, casadi.vertcat(theta_symbol, initial))],
+        )
+        # the state the multiple-shooting solution holds at the test's first node (rest if not given)
+        if variables is not None:
+            start_state = variables[block.node_offset : block.node_offset + 2]
+        else:
+            start_state = rest_state(x[0])
+        residual_value, jacobian_value = function(theta, start_state)
+        residual_blocks.append(np.asarray(residual_value).ravel())
+        jacobians.append(np.asarray(jacobian_value))
+    count = law_map.size
+    total_columns = count + 2 * len(problem.blocks)
+    rows = sum(j.shape[0] for j in jacobians)
+    full = np.zeros((rows, total_columns))
+    row = 0
+    for k, jacobian in enumerate(jacobians):
+        full[row : row + jacobian.shape[0], :count] = jacobian[:, :count]
+        full[row : row + jacobian.shape[0], count + 2 * k : count + 2 * k + 2] = jacobian[:, count:]
+        row += jacobian.shape[0]
+    residuals = np.concatenate(residual_blocks)
+    lower, upper = law_map.bounds()
+    at_bound = (theta - lower < 1e-4 * (upper - lower) + 1e-8) | (upper - theta < 1e-4 * (upper - lower))
+    free = np.concatenate([~at_bound, np.ones(2 * len(problem.blocks), dtype=bool)])
+    sigma2 = float(residuals @ residuals) / max(rows - int(free.sum()), 1)
+    information = full[:, free].T @ full[:, free]
+    covariance_free = sigma2 * np.linalg.pinv(information)
+    covariance = np.full((total_columns, total_columns), np.nan)
+    covariance[np.ix_(free, free)] = covariance_free
+    covariance_theta = covariance[:count, :count]
+    rho = float(np.corrcoef(residuals[:-1], residuals[1:])[0, 1]) if residuals.size > 2 else 0.0
+    rho = min(max(rho, 0.0), 0.999)
+    inflation = math.sqrt((1.0 + rho) / (1.0 - rho))
+    names, units, values = law_map.physical(theta_symbol)
+    value_function = casadi.Function("physical", [theta_symbol], [casadi.vertcat(*values)])
+    jacobian_function = casadi.Function(
+        "physical_jacobian", [theta_symbol], [casadi.jacobian(casadi.vertcat(*values), theta_symbol)]
+    )
+    physical_values = np.asarray(value_function(theta), dtype=float).ravel()
+    gradient = np.asarray(jacobian_function(theta), dtype=float)
+    reported = []
+    for k, (name, unit) in enumerate(zip(names, units, strict=True)):
+        uses = np.flatnonzero(np.abs(gradient[k]) > 0)
+        if np.any(at_bound[uses]):
+            error, note = None, "at a bound of the fit: no standard error"
+        else:
+            variance = float(gradient[k] @ np.nan_to_num(covariance_theta) @ gradient[k])
+            error, note = math.sqrt(max(variance, 0.0)), ""
+        reported.append(
+            {
+                "name": name,
+                "value": float(physical_values[k]),
+                "unit": unit,
+                "standard_error": error,
+                "standard_error_autocorrelation_corrected": None if error is None else error * inflation,
+                "note": note,
+            }
+        )
+    warnings = []
+    standard = np.sqrt(np.diag(covariance_theta))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        correlation = covariance_theta / np.outer(standard, standard)
+    for a in range(count):
+        for b in range(a + 1, count):
+            if np.isfinite(correlation[a, b]) and abs(correlation[a, b]) > 0.98:
+                warnings.append(f"{law_map.names[a]} and {law_map.names[b]} correlated {correlation[a, b]:+.3f}")
+    return reported, warnings
