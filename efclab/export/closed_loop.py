@@ -233,12 +233,6 @@ class ExportedRunInfo:
     plant_seconds: float
 
 
-def _level_for_command(damper: DamperModel, command: float) -> float:
-    """The damping level whose command is ``command`` (the plant realises levels; see ExternalCommand)."""
-    rest, full = damper.passive_command(0.0), damper.passive_command(1.0)
-    return (command - rest) / (full - rest)
-
-
 def run_loop_with_controllers(
     loop: Any,
     controllers: Sequence[ControllerInstance],
@@ -286,7 +280,12 @@ def run_loop_with_controllers(
     states = np.empty((steps + 1, loop.state_size))
     outputs = np.empty((steps, len(loop.output_names)))
     state = loop.initial_state()
-    rest = [_level_for_command(damper, damper.passive_command(0.0)) for damper in loop.dampers]
+    # level = (command - rest) / (full - rest), per damper (see ExternalCommand)
+    command_at_rest = [damper.passive_command(0.0) for damper in loop.dampers]
+    command_range = [
+        damper.passive_command(1.0) - rest for damper, rest in zip(loop.dampers, command_at_rest, strict=True)
+    ]
+    rest = [0.0] * len(loop.dampers)
     state[level_index] = rest
     states[0] = state
     pending: deque[list[float]] = deque([list(rest)] * transport_delay_steps)
@@ -304,7 +303,10 @@ def run_loop_with_controllers(
         else:
             commands = [controller.step(raw) for controller, raw in zip(controllers, raw_rows, strict=True)]
         controller_seconds += time.perf_counter() - started
-        levels = [_level_for_command(damper, command) for damper, command in zip(loop.dampers, commands, strict=True)]
+        levels = [
+            (command - offset) / span
+            for command, offset, span in zip(commands, command_at_rest, command_range, strict=True)
+        ]
         if transport_delay_steps:
             pending.append(levels)
             levels = pending.popleft()
