@@ -31,30 +31,22 @@ SIGNAL_NAMES: tuple[str, ...] = ("carbody_acceleration", "carbody_velocity", "de
 
 
 def butterworth_lowpass_coefficients(cutoff_Hz: float, sample_time_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """2nd-order Butterworth low-pass by the bilinear map with the cutoff prewarped.
-
-    With K = tan(pi * f_c * T): b = K^2 [1, 2, 1] / d, a = [1, 2 (K^2 - 1) / d, (1 - sqrt(2) K + K^2) / d],
-    d = 1 + sqrt(2) K + K^2 (what ``scipy.signal.butter(2, f_c, fs=1/T)`` designs).
+    """2nd-order Butterworth low-pass by the bilinear map with the cutoff prewarped (``scipy.signal.butter``).
 
     Returns
     -------
     numerator : b0, b1, b2
     denominator : 1, a1, a2
     """
+    from scipy.signal import butter
+
     if not (math.isfinite(sample_time_s) and sample_time_s > 0):
         raise ValueError(f"butterworth_lowpass_coefficients: sample_time_s must be positive, got {sample_time_s!r}")
     nyquist_Hz = 0.5 / sample_time_s
     if not (math.isfinite(cutoff_Hz) and 0 < cutoff_Hz < nyquist_Hz):
         raise ValueError(f"cutoff_Hz must be in (0, {nyquist_Hz:g}) Hz at sample_time_s = {sample_time_s}")
-    warped = math.tan(math.pi * cutoff_Hz * sample_time_s)
-    squared = warped * warped
-    normaliser = 1.0 + math.sqrt(2.0) * warped + squared
-    b0 = squared / normaliser
-    numerator = np.array([b0, 2.0 * b0, b0])
-    a1 = 2.0 * (squared - 1.0) / normaliser
-    a2 = (1.0 - math.sqrt(2.0) * warped + squared) / normaliser
-    denominator = np.array([1.0, a1, a2])
-    return numerator, denominator
+    numerator, denominator = butter(2, cutoff_Hz, btype="low", fs=1.0 / sample_time_s)
+    return np.asarray(numerator, dtype=float), np.asarray(denominator, dtype=float)
 
 
 def _nonnegative(owner: object, name: str) -> None:

@@ -116,19 +116,35 @@ class FrequencyResponse:
         return np.abs(self.carbody_mount_velocity(damper_index))
 
 
-def damper_equilibrium(damper: DamperModel, command: float, iterations: int = 50) -> np.ndarray:
-    """The damper state at rest (no deflection, no rate) under a constant command, by Newton's method."""
+def damper_equilibrium(damper: DamperModel, command: float) -> np.ndarray:
+    """The damper state at rest (no deflection, no rate) under a constant command.
+
+    Solved with ``scipy.optimize.root`` (Levenberg-Marquardt, with CasADi's exact Jacobian): some states are
+    undetermined at rest (the Bouc-Wen z has dz/dt = 0 for any z when the rate is zero), and LM then stays at the
+    initial state's value for them. A solve that does not bring the residual to zero raises an error.
+    """
+    from scipy.optimize import root
+
+    from efclab.errors import EfclabError
+
     state = casadi.SX.sym("state", damper.state_size)
     residual = casadi.vertcat(damper.derivative(CASADI, state, 0.0, 0.0, command))
-    newton = casadi.Function("damper_equilibrium_newton", [state], [residual, casadi.jacobian(residual, state)])
-    value = np.asarray(damper.initial_state(), dtype=float)
-    for _ in range(iterations):
-        residual_value, jacobian_value = (np.array(item, dtype=float) for item in newton(value))
-        step = np.linalg.lstsq(jacobian_value, -residual_value.ravel(), rcond=None)[0]
-        value = value + step
-        if np.linalg.norm(step) <= 1e-12 * (1.0 + np.linalg.norm(value)):
-            break
-    return value
+    function = casadi.Function("damper_equilibrium", [state], [residual, casadi.jacobian(residual, state)])
+
+    def residual_and_jacobian(value: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        residual_value, jacobian_value = function(value)
+        return np.array(residual_value, dtype=float).ravel(), np.array(jacobian_value, dtype=float)
+
+    initial = np.asarray(damper.initial_state(), dtype=float)
+    solution = root(residual_and_jacobian, initial, jac=True, method="lm", options={"xtol": 1e-14, "ftol": 1e-14})
+    remaining = float(np.linalg.norm(residual_and_jacobian(solution.x)[0]))
+    tolerance = 1e-9 * (1.0 + float(np.linalg.norm(residual_and_jacobian(initial)[0])))
+    if not (np.all(np.isfinite(solution.x)) and remaining <= tolerance):
+        raise EfclabError(
+            f"no rest state of {type(damper).__name__} at command {command:g}: {solution.message} "
+            f"(residual {remaining:.3g})"
+        )
+    return solution.x
 
 
 def linearise(vehicle: LinearVehicle, dampers: Sequence[DamperModel], commands: Sequence[float]) -> LinearisedSystem:

@@ -4,7 +4,7 @@ profile of one vehicle structure.
 
 from __future__ import annotations
 
-import threading
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,16 +30,22 @@ class _CompiledCondition:
     vehicle: FullVehicle
 
 
-_CACHE: dict[tuple, _CompiledCondition] = {}
-
-
-_TEMPLATES: dict[tuple, Any] = {}  # one built loop per structure (strategy, damper, substeps, settings)
-
-
-_CACHE_LOCK = threading.Lock()
-
-
+# Closed loops kept per process (each holds a compiled library): the evaluations of one run use at most 28.
 _CACHE_SIZE = 48
+
+
+@dataclass(frozen=True, eq=False)
+class _Keyed:
+    """A value that is not hashable (a damper, the settings) carried through ``functools.lru_cache`` by its key."""
+
+    value: Any
+    key: Any
+
+    def __hash__(self) -> int:
+        return hash(self.key)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _Keyed) and self.key == other.key
 
 
 def strategy_for(name: str, settings: EvaluationSettings):
@@ -60,9 +66,6 @@ def compiled_condition(
     The loops of one strategy, damper and settings share one symbolic step and one compiled library across
     speeds and wheel profiles (the vehicle's matrices are inputs of the code): only the first is built.
     """
-    from efclab.simulate.closed_loop import ClosedLoop, CompiledSimulator
-
-    vehicle = condition_vehicle(profile, float(speed_km_per_h))
     substeps = settings.substeps or stable_substeps(
         profile,
         speed_km_per_h,
@@ -71,41 +74,52 @@ def compiled_condition(
         SUBSTEP_DEFLECTION_RATE_M_PER_S,
         settings.integrator,
     )
-    structure = (strategy_name, damper_key(damper), substeps, settings.structure_key())
-    key = (profile, float(speed_km_per_h), *structure)
-    with _CACHE_LOCK:
-        cached = _CACHE.get(key)
-        template = _TEMPLATES.get(structure)
-    if cached is not None:
-        return cached
-    if template is not None:
-        loop = template.with_vehicle(vehicle)
-    else:
-        count = vehicle.damper_count
-        sensing = settings.sensing_settings()
-        loop = ClosedLoop(
-            vehicle,
-            [damper] * count,
-            [strategy_for(strategy_name, settings) for _ in range(count)],
-            [SensingChain(sensing) for _ in range(count)],
-            settings.simulation_settings(substeps),
-        )
-    entry = _CompiledCondition(loop=loop, simulator=CompiledSimulator(loop), vehicle=vehicle)
-    with _CACHE_LOCK:
-        if len(_CACHE) >= _CACHE_SIZE:
-            _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = entry
-        if len(_TEMPLATES) >= _CACHE_SIZE:
-            _TEMPLATES.pop(next(iter(_TEMPLATES)))
-        _TEMPLATES.setdefault(structure, loop)
-    return entry
+    return _condition(
+        profile,
+        float(speed_km_per_h),
+        strategy_name,
+        _Keyed(damper, damper_key(damper)),
+        substeps,
+        _Keyed(settings, settings.structure_key()),
+    )
+
+
+# The condition whose vehicle the first loop of a structure is built with; every condition's loop is then that
+# loop with its own vehicle (ClosedLoop.with_vehicle: the vehicle's matrices are inputs of the one compiled step).
+_REFERENCE_CONDITION = ("lm", 80.0)
+
+
+@functools.lru_cache(maxsize=_CACHE_SIZE)
+def _structure_loop(strategy_name: str, damper: _Keyed, substeps: int, settings: _Keyed):
+    """The closed loop of a structure (strategy, damper, substeps, settings) on the reference condition."""
+    from efclab.simulate.closed_loop import ClosedLoop
+
+    vehicle = condition_vehicle(*_REFERENCE_CONDITION)
+    count = vehicle.damper_count
+    return ClosedLoop(
+        vehicle,
+        [damper.value] * count,
+        [strategy_for(strategy_name, settings.value) for _ in range(count)],
+        [SensingChain(settings.value.sensing_settings()) for _ in range(count)],
+        settings.value.simulation_settings(substeps),
+    )
+
+
+@functools.lru_cache(maxsize=_CACHE_SIZE)
+def _condition(
+    profile: str, speed_km_per_h: float, strategy_name: str, damper: _Keyed, substeps: int, settings: _Keyed
+) -> _CompiledCondition:
+    from efclab.simulate.closed_loop import CompiledSimulator
+
+    vehicle = condition_vehicle(profile, speed_km_per_h)
+    loop = _structure_loop(strategy_name, damper, substeps, settings).with_vehicle(vehicle)
+    return _CompiledCondition(loop=loop, simulator=CompiledSimulator(loop), vehicle=vehicle)
 
 
 def clear_cache() -> None:
     """Forget the compiled closed loops of this process (the disk cache of compiled code stays)."""
-    with _CACHE_LOCK:
-        _CACHE.clear()
-        _TEMPLATES.clear()
+    _condition.cache_clear()
+    _structure_loop.cache_clear()
 
 
 def measurement_noise(loop, seed: int, steps: int, settings: EvaluationSettings) -> np.ndarray | None:

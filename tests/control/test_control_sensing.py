@@ -10,11 +10,16 @@ from efclab.models.damper.base import Measurement
 
 
 @pytest.mark.parametrize(("cutoff_Hz", "sample_time_s"), [(30.0, 1e-3), (5.0, 1e-3), (30.0, 2.5e-4), (200.0, 1e-3)])
-def test_butterworth_coefficients_match_scipy(cutoff_Hz, sample_time_s):
+def test_butterworth_coefficients_are_the_prewarped_bilinear_closed_form(cutoff_Hz, sample_time_s):
+    # Independent of scipy: with K = tan(pi f_c T), b = K^2 [1, 2, 1] / d, a = [1, 2 (K^2 - 1) / d,
+    # (1 - sqrt(2) K + K^2) / d], d = 1 + sqrt(2) K + K^2.
     numerator, denominator = butterworth_lowpass_coefficients(cutoff_Hz, sample_time_s)
-    reference_numerator, reference_denominator = scipy.signal.butter(2, cutoff_Hz, fs=1.0 / sample_time_s)
-    np.testing.assert_allclose(numerator, reference_numerator, rtol=1e-12)
-    np.testing.assert_allclose(denominator, reference_denominator, rtol=1e-12)
+    warped = np.tan(np.pi * cutoff_Hz * sample_time_s)
+    normaliser = 1.0 + np.sqrt(2.0) * warped + warped**2
+    b0 = warped**2 / normaliser
+    np.testing.assert_allclose(numerator, [b0, 2 * b0, b0], rtol=1e-12)
+    expected = [1.0, 2 * (warped**2 - 1) / normaliser, (1 - np.sqrt(2.0) * warped + warped**2) / normaliser]
+    np.testing.assert_allclose(denominator, expected, rtol=1e-12, atol=1e-15)
 
 
 def test_butterworth_is_minus_three_decibels_at_the_cutoff_with_unit_dc_gain():

@@ -218,33 +218,28 @@ def critical_speed_m_per_s(
 ) -> float:
     """The lowest speed at which any mode's damping ratio crosses zero (linear critical speed), m/s.
 
-    Scans upward from one scan step in steps of ``scan_step_m_per_s`` for the first unstable speed, then bisects
-    between it and the last stable one to ``tolerance_m_per_s``. Returns ``math.inf`` when the model is stable
-    up to ``maximum_speed_m_per_s``.
+    Scans upward from one scan step in steps of ``scan_step_m_per_s`` for the first unstable speed (a coarse scan
+    first, since a stable-unstable-stable pattern would fool a root finder), then finds the crossing of the least
+    damping ratio between it and the last stable speed with ``scipy.optimize.brentq`` to ``tolerance_m_per_s``.
+    Returns ``math.inf`` when the model is stable up to ``maximum_speed_m_per_s``.
     """
+    from scipy.optimize import brentq
+
     parameters = parameters if parameters is not None else default_parameters()
     parameters.profile(profile)  # validates the name
     if not (scan_step_m_per_s > 0 and maximum_speed_m_per_s > scan_step_m_per_s):
         raise InputError("critical speed scan needs 0 < step < maximum speed")
 
-    def stable(speed: float) -> bool:
-        return least_damping_ratio(parameters, profile, speed, secondary_damping_Ns_per_m) > 0
+    def damping_ratio(speed: float) -> float:
+        return least_damping_ratio(parameters, profile, speed, secondary_damping_Ns_per_m)
 
-    lower = scan_step_m_per_s
-    if not stable(lower):
-        return lower
-    speed = lower
+    speed = scan_step_m_per_s
+    if not damping_ratio(speed) > 0:
+        return speed
     while speed < maximum_speed_m_per_s:
         upper = min(speed + scan_step_m_per_s, maximum_speed_m_per_s)
-        if not stable(upper):
-            lower = speed
-            while upper - lower > tolerance_m_per_s:
-                middle = 0.5 * (lower + upper)
-                if stable(middle):
-                    lower = middle
-                else:
-                    upper = middle
-            return 0.5 * (lower + upper)
+        if not damping_ratio(upper) > 0:
+            return float(brentq(damping_ratio, speed, upper, xtol=tolerance_m_per_s))
         speed = upper
     return math.inf
 
