@@ -39,6 +39,7 @@ from efclab.export.config import (
     ControllerConfig,
     ExportedController,
 )
+from efclab.fileio import atomic_path
 from efclab.models.damper.base import Demand
 
 FMI_SOURCE_DIRECTORY = Path(__file__).parent / "fmi"
@@ -349,18 +350,11 @@ def build_fmu(
         compile_fmu_binary(
             sources, model_identifier, root / "binaries" / "linux64" / f"{model_identifier}.so", settings
         )
-        handle, staged = tempfile.mkstemp(prefix=f".{output_path.name}.", dir=output_path.parent)
-        os.close(handle)
-        try:
+        with atomic_path(output_path) as staged:
             with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as archive:
                 for path in sorted(root.rglob("*")):
                     if path.is_file():
                         archive.write(path, path.relative_to(root).as_posix())
-            os.chmod(staged, 0o644)  # mkstemp makes it private
-            os.replace(staged, output_path)
-        finally:
-            if os.path.exists(staged):
-                os.unlink(staged)
     return output_path
 
 

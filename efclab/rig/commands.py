@@ -1,7 +1,8 @@
 """The ``rig`` verb: the plant and the exported controller in two processes over UDP (a thin wrapper).
 
 ``efclab rig --controller efc.toml|EFC.fmu --out DIR`` runs one condition and writes ``DIR/rig_<mode>.json``
-(counters, latency p50/p99/max and histogram, deadline misses over time, indices, the offline comparison);
+(counters, latency p50/p99/max and histogram, deadline misses over time, indices, the offline comparison) and
+its page ``DIR/rig_<mode>.png``;
 ``--table`` reruns Table 2/3's conditions for the seven strategies (configs written for the default damper)
 through the rig in lockstep and writes ``DIR/rig_table.json`` and ``.csv`` with the difference to the in-graph
 numbers of ``compare``.
@@ -34,6 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run_rig_command(arguments: argparse.Namespace) -> int:
     from efclab.errors import InputError, check_range, check_seed
     from efclab.fileio import check_output_folder, json_text, write_json_atomic
+    from efclab.rig.page import write_rig_page
     from efclab.rig.plant import RigSettings, run_rig
     from efclab.simulate.evaluation_commands import MAXIMUM_DURATION_S
     from efclab.simulate.evaluation_settings import settings_for
@@ -53,6 +55,7 @@ def run_rig_command(arguments: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"rig_{rig.mode}.json"
     write_json_atomic(path, report)
+    page = write_rig_page(report, out / f"rig_{rig.mode}.png")
     if arguments.json:
         print(json_text(report, indent=2))
         return 0
@@ -70,7 +73,7 @@ def run_rig_command(arguments: argparse.Namespace) -> int:
     for name, value in report["indices"].items():
         offline = report["offline_indices"][name]
         print(f"  {name:<26}{value:>12.6f}  offline {offline:>12.6f}  ({report['relative_difference'][name]:.1e})")
-    print(f"wrote {path}")
+    print(f"wrote {path}, {page}")
     return 0
 
 

@@ -154,3 +154,34 @@ def _is_running(pid):
     except FileNotFoundError:
         return False
     return state not in ("Z", "X")  # a zombie has exited
+
+
+def test_the_report_page_is_drawn_from_a_report(tmp_path):
+    from efclab.rig.page import write_rig_page
+
+    report = {
+        "latency_histogram_ms": {"edges_ms": [0.0, 0.01, 0.02], "counts": [5, 90, 5]},
+        "latency": {"p50_ms": 0.015, "p99_ms": 0.025, "max_ms": 0.03},
+        "control_step_s": 1e-3,
+        "counters": {"steps": 3000, "deadline_misses": 2},
+        "deadline_miss_steps": [10, 2500],
+        "mode": "realtime",
+        "indices": {
+            "sperling": 2.1,
+            "jerk_rms_m_per_s3": 2.9,
+            "deflection_rms_mm": 4.8,
+            "track_shift_force_max_kN": 12,
+        },
+        "offline_indices": {
+            "sperling": 2.1,
+            "jerk_rms_m_per_s3": 2.9,
+            "deflection_rms_mm": 4.8,
+            "track_shift_force_max_kN": 12,
+        },
+        "strategy": "efc",
+        "profile": "lm",
+        "speed_km_per_h": 80.0,
+    }
+    page = write_rig_page(report, tmp_path / "rig.png")
+    assert page.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert [path.name for path in tmp_path.iterdir()] == ["rig.png"]  # nothing half-written beside it
