@@ -159,6 +159,7 @@ def _is_running(pid):
 def test_the_report_page_is_drawn_from_a_report(tmp_path):
     from efclab.rig.page import write_rig_page
 
+    indices = {"sperling": 2.1, "jerk_rms_m_per_s3": 2.9, "deflection_rms_mm": 4.8, "track_shift_force_max_kN": 12}
     report = {
         "latency_histogram_ms": {"edges_ms": [0.0, 0.01, 0.02], "counts": [5, 90, 5]},
         "latency": {"p50_ms": 0.015, "p99_ms": 0.025, "max_ms": 0.03},
