@@ -9,6 +9,16 @@ from __future__ import annotations
 
 from typing import Any
 
+from efclab.control.catalogue import (  # noqa: F401 - the one home of the strategies' look, used by the sections
+    STRATEGY_COLOURS,
+    STRATEGY_LABELS,
+    STRATEGY_ORDER,
+    sort_strategies,
+    strategy_colour,
+    strategy_label,
+    strategy_line_style,
+)
+
 # A4 landscape, inches.
 PAGE_SIZE_IN = (11.69, 8.27)
 
@@ -46,58 +56,7 @@ REPORT_STYLE: dict[str, Any] = {
     "pdf.compression": 6,
 }
 
-# The paper's seven suspension states, in its table order, with the labels the paper uses.
-STRATEGY_ORDER = ("soft", "hard", "sh", "add", "pdd", "shadd", "efc")
-STRATEGY_LABELS = {
-    "soft": "Soft",
-    "hard": "Hard",
-    "sh": "SH",
-    "add": "ADD",
-    "pdd": "PDD",
-    "shadd": "SH-ADD",
-    "efc": "EFC",
-}
-# Colour-blind-safe (Okabe-Ito) colours; EFC gets the strongest one and a thicker line.
-STRATEGY_COLORS = {
-    "soft": "#999999",
-    "hard": "#000000",
-    "sh": "#0072B2",
-    "add": "#E69F00",
-    "pdd": "#CC79A7",
-    "shadd": "#009E73",
-    "efc": "#D55E00",
-}
-_FALLBACK_COLORS = ("#56B4E9", "#F0E442", "#7F3C8D", "#11A579", "#3969AC")
-
 PROFILE_LABELS = {"lm": "LM wheel (λ = 0.1)", "worn": "worn LM wheel (λ = 0.39)"}
-
-
-def strategy_label(name: str) -> str:
-    return STRATEGY_LABELS.get(name, name)
-
-
-def strategy_color(name: str) -> str:
-    if name in STRATEGY_COLORS:
-        return STRATEGY_COLORS[name]
-    return _FALLBACK_COLORS[sum(map(ord, name)) % len(_FALLBACK_COLORS)]
-
-
-def strategy_line_style(name: str) -> dict[str, Any]:
-    """Keyword arguments for ``Axes.plot`` that draw one strategy the same way on every page."""
-    return {
-        "color": strategy_color(name),
-        "label": strategy_label(name),
-        "linewidth": 2.4 if name == "efc" else 1.5,
-        "linestyle": "--" if name in ("soft", "hard") else "-",
-        "zorder": 3 if name == "efc" else 2,
-    }
-
-
-def sort_strategies(names) -> list[str]:
-    """Strategies in the paper's order; unknown names after them, alphabetically."""
-    names = list(dict.fromkeys(names))
-    known = [name for name in STRATEGY_ORDER if name in names]
-    return known + sorted(name for name in names if name not in STRATEGY_ORDER)
 
 
 def profile_label(name: str) -> str:

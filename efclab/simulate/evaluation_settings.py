@@ -13,13 +13,14 @@ from pathlib import Path
 from typing import Any
 
 from efclab.control.sensing import SensingSettings, butterworth_lowpass_coefficients
+from efclab.control.strategies import STRATEGY_NAMES
 from efclab.errors import InputError
 from efclab.metrics.sperling import SperlingSettings
 from efclab.models.track import (
     spectrum,
 )
 
-STRATEGY_ORDER = ("soft", "hard", "sh", "add", "pdd", "shadd", "efc")
+STRATEGY_ORDER = STRATEGY_NAMES  # the paper's table order, defined once with the strategies
 
 
 PAPER_CONDITIONS: tuple[tuple[str, float], ...] = (("worn", 80.0), ("worn", 100.0), ("lm", 80.0), ("lm", 100.0))

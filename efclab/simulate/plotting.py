@@ -13,17 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from efclab.control.catalogue import strategy_colour, strategy_label, strategy_line_style
 from efclab.fileio import atomic_path
-
-STRATEGY_LABELS = {
-    "soft": "Soft",
-    "hard": "Hard",
-    "sh": "SH",
-    "add": "ADD",
-    "pdd": "PDD",
-    "shadd": "SH-ADD",
-    "efc": "EFC",
-}
 
 
 def _save(figure, path: str | Path) -> None:
@@ -53,12 +44,11 @@ def plot_sweep(frame, path: str | Path) -> None:
     axes = axes[0]
     for strategy in dict.fromkeys(frame["strategy"]):
         rows = frame[frame["strategy"] == strategy].sort_values("frequency_Hz")
-        label = STRATEGY_LABELS.get(strategy, strategy)
-        width = 2.2 if strategy == "efc" else 1.3
-        axes[0].plot(rows["frequency_Hz"], rows["transmissibility"], label=label, linewidth=width)
-        axes[1].plot(rows["frequency_Hz"], rows["hc_max_J"], label=label, linewidth=width)
+        style = strategy_line_style(strategy)
+        axes[0].plot(rows["frequency_Hz"], rows["transmissibility"], **style)
+        axes[1].plot(rows["frequency_Hz"], rows["hc_max_J"], **style)
         if strategy == "efc":
-            axes[2].plot(rows["frequency_Hz"], rows["lambda_mean"], label=label, linewidth=width)
+            axes[2].plot(rows["frequency_Hz"], rows["lambda_mean"], **style)
     axes[0].set_ylabel("carbody acceleration transmissibility / (m/s²)/m")
     axes[0].set_title("(a) transmissibility, Eq. 22")
     axes[1].set_ylabel("maximum carbody kinetic energy $H_{c,max}$ / J")
@@ -100,19 +90,6 @@ def plot_linear_characteristics(frequency_Hz: np.ndarray, curves: dict[str, tupl
     _save(figure, path)
 
 
-def _strategy_styles() -> dict[str, dict[str, Any]]:
-    colours = {
-        "soft": "#0072B2",
-        "hard": "#000000",
-        "sh": "#009E73",
-        "add": "#E69F00",
-        "pdd": "#CC79A7",
-        "shadd": "#56B4E9",
-        "efc": "#D55E00",
-    }
-    return {name: {"color": colour, "linewidth": 1.8 if name == "efc" else 1.0} for name, colour in colours.items()}
-
-
 def plot_compare(frames: Mapping[str, Any], folder) -> list:
     """Quick-look PNGs of the compare results (the PDF report draws its own pages from the CSVs)."""
     from pathlib import Path
@@ -125,7 +102,6 @@ def plot_compare(frames: Mapping[str, Any], folder) -> list:
     from efclab.fileio import atomic_path
 
     folder = Path(folder)
-    styles = _strategy_styles()
     written = []
 
     def save(figure, name: str) -> None:
@@ -158,7 +134,7 @@ def plot_compare(frames: Mapping[str, Any], folder) -> list:
                     ]
                     values.append(float(row[column].iloc[0]) if len(row) else np.nan)
                 positions = np.arange(len(conditions)) + (offset - (len(strategies) - 1) / 2) * width
-                axes.bar(positions, values, width, color=styles.get(strategy, {}).get("color"), label=strategy)
+                axes.bar(positions, values, width, color=strategy_colour(strategy), label=strategy_label(strategy))
             axes.set_xticks(np.arange(len(conditions)), [f"{p}\n{s:g} km/h" for p, s in conditions])
             axes.set_ylabel(label)
         axes_row[0].legend(fontsize=7, ncol=2)
@@ -188,7 +164,7 @@ def plot_compare(frames: Mapping[str, Any], folder) -> list:
             selected = frame[(frame["profile"] == profile) & (frame["speed_km_per_h"] == speed)]
             for strategy in dict.fromkeys(selected["strategy"]):
                 curve = selected[selected["strategy"] == strategy]
-                axes.plot(curve[x], curve[y], label=strategy, **styles.get(strategy, {}))
+                axes.plot(curve[x], curve[y], **strategy_line_style(strategy))
             axes.set_title(f"{profile}, {speed:g} km/h")
             axes.set_xlabel(x_label)
             axes.set_ylabel(y_label)
@@ -202,9 +178,7 @@ def plot_compare(frames: Mapping[str, Any], folder) -> list:
         figure, (left, right) = plt.subplots(1, 2, figsize=(13, 4.2))
         for strategy in dict.fromkeys(ramp["strategy"]):
             curve = ramp[ramp["strategy"] == strategy]
-            left.plot(
-                curve["speed_km_per_h"], curve["acceleration_rms_m_per_s2"], label=strategy, **styles.get(strategy, {})
-            )
+            left.plot(curve["speed_km_per_h"], curve["acceleration_rms_m_per_s2"], **strategy_line_style(strategy))
         left.set_xlabel("speed / km h$^{-1}$")
         left.set_ylabel("RMS lateral acceleration (10 s window) / m s$^{-2}$")
         left.legend(fontsize=7)
@@ -233,8 +207,7 @@ def plot_compare(frames: Mapping[str, Any], folder) -> list:
                     curve["acceleration_rms_m_per_s2"],
                     marker="o",
                     markersize=3,
-                    label=strategy,
-                    **styles.get(strategy, {}),
+                    **strategy_line_style(strategy),
                 )
             axes.set_title(f"{speed_range} km/h")
             axes.set_xlabel("extra control delay / ms")
