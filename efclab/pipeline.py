@@ -282,11 +282,10 @@ def stage_compare(context: RunContext) -> str:
     with open_executor(context.workers) as executor:
         result = run_compare(settings, damper, progress=context.status, executor=executor)
     write_compare(result, context.directory / COMPARE_FOLDER, figures=False)
-    soft = {(row.profile, row.speed_km_per_h): row.sperling for row in result.table.rows if row.strategy == "soft"}
     changes = [
-        f"{row.profile} {row.speed_km_per_h:g} km/h {100 * (reference - row.sperling) / reference:+.1f} %"
+        f"{row.profile} {row.speed_km_per_h:g} km/h {result.table.change_against_soft(row, 'sperling'):+.1f} %"
         for row in result.table.rows
-        if row.strategy == "efc" and (reference := soft.get((row.profile, row.speed_km_per_h)))
+        if row.strategy == "efc"
     ]
     return f"{len(result.table.rows)} evaluations; EFC's Sperling below soft: {', '.join(changes)}"
 
@@ -388,36 +387,93 @@ STAGES: tuple[tuple[str, Callable[[RunContext], str]], ...] = (
 STAGE_NAMES = tuple(name for name, _ in STAGES)
 
 
-def run_main_job(directory: str | Path, settings: RunSettings | None = None) -> RunOutcome:
+def _prepare_folder(directory: Path, command: str, seed: int, partial: bool, replace: bool) -> dict[str, Any]:
+    """Make ``directory`` hold this run only (docs/results.md, "The manifest").
+
+    A folder holding another run (another command or seed, or results without a run manifest) is refused unless
+    ``replace`` (``--force``); then, as for a full rerun of the same run, the results entries are removed first, so
+    no file of the earlier run survives beside the new ones. A partial rerun (``stages``) of the same run keeps the
+    other stages' results; returns the earlier manifest's stage records for them.
+    """
+    import shutil
+
+    from efclab.fileio import read_json_file
+    from efclab.layout import COMPARE_FOLDER, IDENTIFY_FOLDER, MANIFEST, REPORT, SWEEP_FOLDER, TUNE_FOLDER
+
+    if directory.exists() and not directory.is_dir():
+        raise InputError(f"{directory}: exists and is not a folder")
+    held = [directory / name for name in (IDENTIFY_FOLDER, SWEEP_FOLDER, COMPARE_FOLDER, TUNE_FOLDER, MANIFEST, REPORT)]
+    held = [path for path in held if path.exists()]
+    if not held:
+        return {}
+    previous: dict[str, Any] = {}
+    if (directory / MANIFEST).is_file():
+        with contextlib.suppress(InputError):
+            loaded = read_json_file(directory / MANIFEST, "run manifest")
+            previous = loaded if isinstance(loaded, dict) else {}
+    same = previous.get("command") == command and previous.get("seed") == seed
+    if not same and not replace:
+        what = f"'{previous['command']}' with seed {previous.get('seed')}" if "command" in previous else "no manifest"
+        raise InputError(
+            f"{directory}: holds the results of another run ({what}); use --force to replace them, or another --out"
+        )
+    if same and partial and not replace:
+        stages = previous.get("settings", {}).get("stages", [])
+        digests = previous.get("files") if isinstance(previous.get("files"), dict) else {}
+        return {
+            entry["name"]: {
+                **entry,
+                "files": {name: digests[name] for name in entry.get("files", []) if name in digests},
+            }
+            for entry in stages
+            if isinstance(entry, dict) and entry.get("status") == "done"
+        }
+    for path in held:
+        shutil.rmtree(path) if path.is_dir() else path.unlink()
+    return {}
+
+
+def run_main_job(directory: str | Path, settings: RunSettings | None = None, replace: bool = False) -> RunOutcome:
     """Run the main job into ``directory`` (created if needed) and return how each stage ended.
 
-    The manifest (command, settings, budgets, seed, versions, input-file hashes, stage outcomes) is written
-    before the report, so the report's title page shows it, and rewritten at the end with the report's outcome.
+    The manifest (command, settings, budgets, seed, versions, input-file hashes, stage outcomes and the files each
+    finished stage wrote, with their sha256) is written before each stage (which it marks ``started``) and after
+    it; so an interrupted run says which stage it stopped in, and the report draws only what finished stages
+    wrote. ``replace``: a folder holding another run is emptied first instead of refused (``--force``).
     """
     from tqdm import tqdm
     from tqdm.contrib.logging import logging_redirect_tqdm
 
-    from efclab.fileio import manifest, write_json_atomic
-    from efclab.layout import MANIFEST
+    from efclab.fileio import folder_state, manifest, sha256_of_file, write_json_atomic
+    from efclab.layout import MANIFEST, REPORT
 
     settings = settings or RunSettings()
     directory = Path(directory)
-    if directory.exists() and not directory.is_dir():
-        raise InputError(f"{directory}: exists and is not a folder")
+    command = "efclab run" + (" --quick" if settings.quick else "")
+    kept = _prepare_folder(directory, command, settings.seed, bool(settings.stages), replace)
     directory.mkdir(parents=True, exist_ok=True)
     context = RunContext(directory=directory, settings=settings)
     selected = [(name, stage) for name, stage in STAGES if not settings.stages or name in settings.stages]
     outcomes: list[StageOutcome] = []
+    # the files each finished stage wrote (new or changed), relative path -> sha256; the report's own PDF is not
+    # listed (efclab report rewrites it)
+    # a partial rerun carries the other finished stages over (not an earlier report: it was drawn from older files)
+    carried = {name: entry for name, entry in kept.items() if name not in dict(selected) and name != "report"}
+    stage_files: dict[str, dict[str, str]] = {name: dict(entry.get("files", {})) for name, entry in carried.items()}
 
     def write_manifest() -> None:
-        run_settings = {
-            "quick": settings.quick,
-            "budgets": settings.budgets.as_dict(),
-            "stages": [outcome.as_dict() for outcome in outcomes],
-        }
-        command = "efclab run" + (" --quick" if settings.quick else "")
+        records = [{**entry, "files": sorted(entry.get("files", {}))} for entry in carried.values()]
+        records += [{**outcome.as_dict(), "files": sorted(stage_files.get(outcome.name, {}))} for outcome in outcomes]
+        run_settings = {"quick": settings.quick, "budgets": settings.budgets.as_dict(), "stages": records}
         unique_inputs = list(dict.fromkeys(context.input_files))
-        write_json_atomic(directory / MANIFEST, manifest(command, run_settings, unique_inputs, seed=settings.seed))
+        payload = manifest(command, run_settings, unique_inputs, seed=settings.seed)
+        payload["files"] = {
+            relative: digest
+            for record in records
+            if record["status"] == "done"
+            for relative, digest in stage_files.get(record["name"], {}).items()
+        }
+        write_json_atomic(directory / MANIFEST, payload)
 
     progress = tqdm(
         total=len(selected), desc="efclab run", unit="stage", file=sys.stderr, disable=not settings.progress
@@ -428,8 +484,9 @@ def run_main_job(directory: str | Path, settings: RunSettings | None = None) -> 
         for name, stage in selected:
             progress.set_postfix_str(name)
             context.status = lambda text, name=name: progress.set_postfix_str(f"{name}: {text}")
-            if name == "report":
-                write_manifest()
+            before = folder_state(directory, exclude=(MANIFEST, REPORT))
+            outcomes.append(StageOutcome(name, "started", "", 0.0))
+            write_manifest()  # marked started before it writes: an interrupted stage stays "started"
             started = time.perf_counter()
             try:
                 detail = stage(context)
@@ -441,7 +498,14 @@ def run_main_job(directory: str | Path, settings: RunSettings | None = None) -> 
             except (EfclabError, ValueError, RuntimeError, OSError, KeyError) as error:
                 status, detail = "failed", f"{type(error).__name__}: {error}"
                 LOGGER.error("stage %s failed: %s", name, detail)
-            outcomes.append(StageOutcome(name, status, detail, time.perf_counter() - started))
+            except KeyboardInterrupt:  # Ctrl-C or SIGTERM (efclab.cli): say so in the manifest, then stop
+                outcomes[-1] = StageOutcome(name, "interrupted", "interrupted", time.perf_counter() - started)
+                write_manifest()
+                raise
+            after = folder_state(directory, exclude=(MANIFEST, REPORT))
+            written = [relative for relative, state in after.items() if before.get(relative) != state]
+            stage_files[name] = {relative: sha256_of_file(directory / relative) for relative in written}
+            outcomes[-1] = StageOutcome(name, status, detail, time.perf_counter() - started)
             progress.update(1)
     write_manifest()
     return RunOutcome(directory=directory, stages=tuple(outcomes), report=context.outputs.get("report"))
@@ -461,6 +525,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--quick", action="store_true", help="reduced budgets for a first look (a few minutes)")
     run.add_argument("--seed", type=int, default=20240601, help="seed of every random input (default: 20240601)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    run.add_argument(
+        "--force", action="store_true", help="replace the results of another run in --out (default: refuse them)"
+    )
     run.set_defaults(handler=run_command)
 
 
@@ -469,7 +536,7 @@ def run_command(arguments: argparse.Namespace) -> int:
         settings = RunSettings(quick=arguments.quick, seed=arguments.seed, progress=not arguments.no_progress)
     except ValueError as error:
         raise InputError(f"--seed: {error}") from None
-    outcome = run_main_job(arguments.out, settings)
+    outcome = run_main_job(arguments.out, settings, replace=arguments.force)
     for stage in outcome.stages:
         print(f"{stage.name:10s} {stage.status:8s} {stage.detail}")
     if outcome.report is not None:

@@ -285,3 +285,17 @@ def energy_flow(
         suspension_power_W=suspension_power(deflection_rate_m_per_s, force),
         carbody_energy_J=carbody_kinetic_energy(carbody_velocity_m_per_s, carbody_mass_kg),
     )
+
+
+def change_against_reference_percent(value, reference):
+    """The paper's change of an index against a reference (soft): 100 (reference - value) / reference, %.
+
+    Positive when the index fell, an improvement for every index of Tables 2-4 (Sperling, jerk, deflection, track
+    shift force). NaN where the reference is zero or either is not finite. Scalars give a float, arrays an array.
+    """
+    value = np.asarray(value, dtype=float)
+    reference = np.asarray(reference, dtype=float)
+    defined = np.isfinite(value) & np.isfinite(reference) & (reference != 0)
+    safe_reference = np.where(defined, reference, 1.0)
+    change = np.where(defined, 100.0 * (safe_reference - value) / safe_reference, np.nan)
+    return float(change) if change.ndim == 0 else change

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 
 from matplotlib.axes import Axes
 
+from efclab.metrics.indices import change_against_reference_percent
+
 
 @dataclass(frozen=True)
 class Table:
@@ -147,6 +149,5 @@ def format_number(value: float, digits: int = 3) -> str:
 
 def format_change_percent(value: float, reference: float) -> str:
     """The paper's change relative to soft: positive when the index fell (an improvement)."""
-    if reference == 0 or value != value or reference != reference:
-        return "–"
-    return f"{100.0 * (reference - value) / reference:+.1f} %"
+    change = change_against_reference_percent(value, reference)
+    return "–" if change != change else f"{change:+.1f} %"

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from efclab.metrics.indices import change_against_reference_percent
 from efclab.models.damper.base import DamperModel
 from efclab.simulate.conditions import check_condition
 from efclab.simulate.damper_choice import load_damper
@@ -375,7 +376,7 @@ def seed_means(frame):
         soft = table.loc[table["strategy"] == "soft"].set_index(["profile", "speed_km_per_h"])[name]
         conditions = zip(table["profile"], table["speed_km_per_h"], strict=True)
         reference = np.array([soft.get(condition, math.nan) for condition in conditions])
-        table[f"{name}_change_percent"] = 100.0 * (reference - table[name]) / reference
+        table[f"{name}_change_percent"] = change_against_reference_percent(table[name].to_numpy(), reference)
     table["seeds"] = grouped.size().to_numpy()
     return table
 

@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from efclab.errors import InputError
+from efclab.metrics.indices import change_against_reference_percent
 from efclab.models.damper.base import DamperModel
 from efclab.models.track import (
     TrackInputSeries,
@@ -212,7 +213,7 @@ def evaluate_indices(
 
 def change_against_soft_percent(value: float, soft: float) -> float:
     """The paper's change relative to soft, % (positive: better, i.e. lower than soft)."""
-    return 100.0 * (soft - value) / soft if soft else math.nan
+    return change_against_reference_percent(value, soft)
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,7 @@
 """Analytic checks of the RMS indices, transmissibility, H_c,max, lambda_mean and the energy-flow quantities."""
 
+import math
+
 import numpy as np
 import pytest
 from scipy import integrate
@@ -201,3 +203,15 @@ def test_max_track_shift_force_per_wheelset_and_with_a_two_metre_sliding_mean():
     assert max_track_shift_force(forces[:, 0]) == pytest.approx(1.3e4, rel=1e-6)
     with pytest.raises(InputError, match="speed"):
         max_track_shift_force(forces, sliding_distance_m=2.0)
+
+
+def test_change_against_soft_is_positive_when_the_index_falls_and_undefined_without_a_reference():
+    from efclab.metrics.indices import change_against_reference_percent
+
+    assert change_against_reference_percent(1.8, 2.0) == pytest.approx(10.0)  # 10 % lower: a 10 % improvement
+    assert change_against_reference_percent(2.5, 2.0) == pytest.approx(-25.0)
+    assert math.isnan(change_against_reference_percent(1.0, 0.0))
+    assert math.isnan(change_against_reference_percent(float("nan"), 2.0))
+    changes = change_against_reference_percent(np.array([1.0, 3.0, 2.0]), np.array([2.0, 2.0, 0.0]))
+    np.testing.assert_allclose(changes[:2], [50.0, -50.0])
+    assert np.isnan(changes[2])
