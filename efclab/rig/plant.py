@@ -341,15 +341,19 @@ class RigLink:
         self.counters.lost = self.counters.steps - len(self.received)
 
 
-def _controller_command_name(path: Path) -> str:
+def controller_identity(path: Path) -> tuple[str, str]:
+    """(strategy name, command name) of an exported controller: a config (.toml) or an FMU (.fmu)."""
     if path.suffix == ".fmu":
         from fmpy import read_model_description
 
-        names = {variable.name for variable in read_model_description(str(path)).modelVariables}
-        return "current_A" if "current" in names else "damping_Ns_per_m"
+        description = read_model_description(str(path))
+        names = {variable.name for variable in description.modelVariables}
+        command = "current_A" if "current" in names else "damping_Ns_per_m"
+        return description.modelName.removeprefix("efclab_"), command
     from efclab.export.config import ControllerConfig
 
-    return ControllerConfig.read(path).damper_command.command_name
+    config = ControllerConfig.read(path)
+    return config.strategy.name, config.damper_command.command_name
 
 
 def _prepare_artifact(path: Path, folder: Path) -> dict[str, str]:
@@ -400,9 +404,9 @@ def run_rig(
     path = check_controller_path(controller)
     if not isinstance(damper, DamperModel):
         damper = load_damper(damper)
-    if _controller_command_name(path) != damper.command_name:
-        raise InputError(f"--controller {path}: commands {_controller_command_name(path)}, the damper takes "
-                         f"{damper.command_name}")  # fmt: skip
+    strategy, command = controller_identity(path)
+    if command != damper.command_name:
+        raise InputError(f"--controller {path}: commands {command}, the damper takes {damper.command_name}")
     from efclab.simulate.conditions import condition_vehicle
 
     dampers = condition_vehicle(profile, float(speed_km_per_h)).damper_count
@@ -447,7 +451,7 @@ def run_rig(
         "plant_cpu_s": cpu,
         "load_average_1min": [load_before[0], os.getloadavg()[0]],
         "damper": describe_damper(damper),
-        "strategy": _strategy_name(path),
+        "strategy": strategy,
     }
     if offline:
         reference, _ = run_exported_evaluation(profile, speed_km_per_h, path, seed, damper, settings, 1)
@@ -456,16 +460,6 @@ def run_rig(
             name: abs(report["indices"][name] - value) / abs(value) for name, value in report["offline_indices"].items()
         }
     return report
-
-
-def _strategy_name(path: Path) -> str:
-    if path.suffix == ".fmu":
-        from fmpy import read_model_description
-
-        return read_model_description(str(path)).modelName.removeprefix("efclab_")
-    from efclab.export.config import ControllerConfig
-
-    return ControllerConfig.read(path).strategy.name
 
 
 def _histogram(latencies_ns: list[int]) -> dict[str, list[float]]:
