@@ -7,6 +7,7 @@ Part of the ground floor: imports nothing of efclab.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import casadi
@@ -91,3 +92,21 @@ class _CasadiOperations(Operations):
 
 NUMPY: Operations = _NumpyOperations()
 CASADI: Operations = _CasadiOperations()
+
+
+def rk4_steps(derivative: Callable[[Any, Any], Any], state: Any, duration: float, substeps: int) -> Any:
+    """The state ``duration`` later by ``substeps`` classical Runge-Kutta steps (NumPy arrays or CasADi symbols).
+
+    ``derivative(time, state)`` is the rate at ``time`` from the start of the interval (0 .. duration), so inputs
+    interpolated over the interval are the caller's. The one RK4 of efclab: the compiled closed loop, the NumPy
+    reference simulator and the identification's damper simulation all step with it.
+    """
+    step = duration / substeps
+    for index in range(substeps):
+        start = index * step
+        k1 = derivative(start, state)
+        k2 = derivative(start + 0.5 * step, state + 0.5 * step * k1)
+        k3 = derivative(start + 0.5 * step, state + 0.5 * step * k2)
+        k4 = derivative(start + step, state + step * k3)
+        state = state + (step / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return state

@@ -15,7 +15,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from efclab.backend import NUMPY
+from efclab.backend import NUMPY, rk4_steps
 from efclab.errors import InputError, SimulationDivergedError
 from efclab.models.damper.base import Demand, Measurement
 from efclab.simulate.closed_loop import MEASUREMENT_CHANNELS, ClosedLoop, _result, _with_parameters
@@ -190,14 +190,7 @@ def simulate_reference(
             return dynamics(x_now, track_now, track_rate, commands)[0]
 
         if integrator == "rk4":
-            h = dt / loop.settings.substeps
-            for index in range(loop.settings.substeps):
-                t0 = index * h
-                k1 = derivative(t0, x)
-                k2 = derivative(t0 + 0.5 * h, x + 0.5 * h * k1)
-                k3 = derivative(t0 + 0.5 * h, x + 0.5 * h * k2)
-                k4 = derivative(t0 + h, x + h * k3)
-                x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            x = rk4_steps(derivative, x, dt, loop.settings.substeps)
         else:
             from scipy.integrate import solve_ivp
 
