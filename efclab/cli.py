@@ -91,7 +91,6 @@ def _main(argv: list[str] | None) -> int:
     logging.basicConfig(
         level=[logging.WARNING, logging.INFO, logging.DEBUG][min(arguments.verbose, 2)],
         format="%(levelname)s %(name)s: %(message)s",
-        force=True,  # on the sys.stderr of this call (callers that run several verbs in one process)
     )
     if not getattr(arguments, "handler", None):
         parser.print_help()

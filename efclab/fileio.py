@@ -264,3 +264,51 @@ def manifest(
         "versions": package_versions(),
         "inputs": [{"file": str(path), "sha256": sha256_of_file(path)} for path in input_files],
     }
+
+
+# --- the results folder's manifest contract (docs/results.md, "The manifest") ------------------------------
+
+
+def folder_state(directory: str | os.PathLike[str], exclude: tuple[str, ...] = ()) -> dict[str, tuple[int, int, int]]:
+    """(modification time ns, inode, size) of every file under ``directory`` by POSIX path relative to it; hidden
+    files (the temporary files of :func:`atomic_path`) and the ``exclude`` paths left out. Two states differ for a
+    file rewritten even with the same bytes (atomic writes make a new inode), without reading any file."""
+    directory = Path(directory)
+    state = {}
+    for path in sorted(directory.rglob("*")):
+        parts = path.relative_to(directory).parts
+        relative = "/".join(parts)
+        if path.is_file() and not any(part.startswith(".") for part in parts) and relative not in exclude:
+            status = path.stat()
+            state[relative] = (status.st_mtime_ns, status.st_ino, status.st_size)
+    return state
+
+
+def verify_manifest_files(
+    directory: str | os.PathLike[str], manifest_payload: Mapping[str, Any] | None, manifest_name: str = "manifest.json"
+) -> frozenset[Path] | None:
+    """The files a results folder's manifest vouches for, each checked against its recorded sha256.
+
+    Returns the listed files (resolved paths), or None when the manifest lists none (no manifest, or a folder put
+    together by single verbs: then every file present counts). A listed file that is missing or whose content
+    changed since the run wrote it is an InputError naming the file: the report must not draw a folder whose files
+    disagree with its manifest.
+    """
+    if not manifest_payload or "files" not in manifest_payload:
+        return None
+    directory = Path(directory)
+    files = manifest_payload["files"]
+    if not isinstance(files, Mapping):
+        raise InputError(f"{directory / manifest_name}: 'files' must map file names to sha256")
+    listed = set()
+    for relative, digest in files.items():
+        path = directory / str(relative)
+        if not path.is_file():
+            raise InputError(f"{path}: listed in {directory / manifest_name} but missing")
+        if sha256_of_file(path) != digest:
+            raise InputError(
+                f"{path}: changed since the run wrote it (its sha256 differs from {directory / manifest_name}); "
+                "rerun it with efclab run, or remove the manifest to report the folder as it is"
+            )
+        listed.add(path.resolve())
+    return frozenset(listed)

@@ -25,7 +25,7 @@ import pytest
 from efclab.fileio import data_file
 
 RUNNER = r"""
-import contextlib, hashlib, io, json, os, sys, traceback
+import contextlib, hashlib, io, json, logging, os, sys, traceback
 from efclab.cli import main
 
 def snapshot(root):
@@ -43,6 +43,7 @@ root, cases = json.load(sys.stdin)
 os.chdir(root)
 results = []
 for argv in cases:
+    logging.root.handlers.clear()  # main's basicConfig then logs to this case's stderr
     before = snapshot(root)
     out, err = io.StringIO(), io.StringIO()
     escaped = None

@@ -55,7 +55,8 @@ def build_report(
         The folder does not exist; a requested section's data are missing; any file is corrupt; ``all``
         finds no section with data.
     """
-    from efclab.reports.results import MissingResultsError
+    from efclab.fileio import verify_manifest_files
+    from efclab.reports.results import MissingResultsError, listed_files
 
     results_directory = Path(results_directory)
     if not results_directory.is_dir():
@@ -69,11 +70,15 @@ def build_report(
         if name not in available:
             raise InputError(f"unknown report section '{name}' (choose from {', '.join([*available, 'all'])})")
 
+    # The manifest is the truth of the folder: only the files it lists are drawn, and each must be as written.
+    manifest = _read_manifest(results_directory)
+    listed = verify_manifest_files(results_directory, manifest)
     loaded: dict[str, SectionData] = {}
     absent: dict[str, str] = {}
     for name in names:
         try:
-            loaded[name] = available[name].load(results_directory)
+            with listed_files(listed):
+                loaded[name] = available[name].load(results_directory)
         except MissingResultsError as error:
             if not include_all:
                 raise
@@ -85,7 +90,6 @@ def build_report(
             + "; ".join(absent.values())
             + ")"
         )
-    manifest = _read_manifest(results_directory)
 
     import matplotlib
 

@@ -7,10 +7,12 @@ before any page is drawn.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import io
 import json
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -47,9 +49,31 @@ class MissingResultsError(InputError):
     """
 
 
+# The files the folder's manifest vouches for (set by build_report through listed_files); None: every file present.
+_LISTED: contextvars.ContextVar[frozenset[Path] | None] = contextvars.ContextVar("listed_files", default=None)
+
+
+@contextlib.contextmanager
+def listed_files(files: frozenset[Path] | None) -> Iterator[None]:
+    """Within this block the loaders see only ``files`` (None: every file), see :func:`present`."""
+    token = _LISTED.set(files)
+    try:
+        yield
+    finally:
+        _LISTED.reset(token)
+
+
+def present(path: Path) -> bool:
+    """A results file exists and, when the folder's manifest lists its files, is one of them: a file the run did
+    not write (left from another run, or from an interrupted stage) is not drawn."""
+    listed = _LISTED.get()
+    return path.is_file() and (listed is None or path.resolve() in listed)
+
+
 def require_file(path: Path) -> Path:
-    if not path.is_file():
-        raise MissingResultsError(f"{path}: missing")
+    if not present(path):
+        unlisted = " (not written by the run of manifest.json)" if path.is_file() else ""
+        raise MissingResultsError(f"{path}: missing{unlisted}")
     return path
 
 

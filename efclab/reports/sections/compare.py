@@ -30,6 +30,7 @@ from efclab.reports.results import (
     check_range,
     check_unique,
     read_csv,
+    present,
 )
 from efclab.reports.style import (
     CONTENT_RECT,
@@ -114,7 +115,7 @@ def load_compare(results_directory: Path) -> SectionData:
     }
     for name, (relative, columns, key) in optional.items():
         optional_path = results_directory / relative
-        if optional_path.exists():
+        if present(optional_path):
             content[name] = _condition_csv(optional_path, columns, key)
             files.append(optional_path)
         else:
@@ -122,7 +123,7 @@ def load_compare(results_directory: Path) -> SectionData:
             notes.append(f"{Path(relative).name} absent")
     ramp_path = results_directory / COMPARE_SPEED_RAMP
     content["speed_ramp"] = None
-    if ramp_path.exists():
+    if present(ramp_path):
         envelopes = ("yaw_envelope_rad_per_s2", "roll_envelope_rad_per_s2", "pitch_envelope_rad_per_s2")
         ramp = read_csv(
             ramp_path,
@@ -138,7 +139,7 @@ def load_compare(results_directory: Path) -> SectionData:
         notes.append("speed_ramp.csv absent")
     delay_path = results_directory / COMPARE_DELAY
     content["delay"] = None
-    if delay_path.exists():
+    if present(delay_path):
         delay = read_csv(
             delay_path,
             required=("strategy", "speed_range_km_per_h", "delay_ms", "acceleration_rms_m_per_s2"),

@@ -35,6 +35,7 @@ from efclab.reports.results import (
     IDENTIFY_STEPS,
     check_range,
     check_unique,
+    present,
     read_csv,
     read_json,
 )
@@ -91,7 +92,7 @@ def load_identify(results_directory: Path) -> SectionData:
     notes = [f"{len(fit)} tests, {int(fit['used_in_fit'].sum())} in the fit"]
     content = {"fit": fit, "curves": curves, "steps": None, "inverse": None, "parameters": None, "bands": None}
     bands_path = results_directory / IDENTIFY_BANDS
-    if bands_path.exists():
+    if present(bands_path):
         bands = read_csv(
             bands_path,
             required=BAND_COLUMNS,
@@ -110,7 +111,7 @@ def load_identify(results_directory: Path) -> SectionData:
     else:
         notes.append("bands.csv absent")
     steps_path = results_directory / IDENTIFY_STEPS
-    if steps_path.exists():
+    if present(steps_path):
         steps = read_csv(steps_path, required=STEP_COLUMNS, numeric=STEP_COLUMNS[1:], text=("test",))
         check_range(steps_path, steps, "current_command_A", lower=0.0, upper=1.0)
         content["steps"] = steps
@@ -118,7 +119,7 @@ def load_identify(results_directory: Path) -> SectionData:
     else:
         notes.append("steps.csv absent")
     inverse_path = results_directory / IDENTIFY_INVERSE_MAP
-    if inverse_path.exists():
+    if present(inverse_path):
         inverse = read_csv(inverse_path, required=INVERSE_COLUMNS, numeric=INVERSE_COLUMNS)
         check_range(inverse_path, inverse, "current_A", lower=0.0, upper=1.0)
         check_unique(inverse_path, inverse, ("velocity_m_per_s", "force_N"))
@@ -127,7 +128,7 @@ def load_identify(results_directory: Path) -> SectionData:
     else:
         notes.append("inverse_map.csv absent")
     damper_path = results_directory / IDENTIFY_DAMPER
-    if damper_path.exists():
+    if present(damper_path):
         damper = read_json(damper_path)
         if not isinstance(damper, dict):
             raise InputError(f"{damper_path}: expected a JSON object")

@@ -20,6 +20,7 @@ from efclab.reports.results import (
     check_choices,
     check_range,
     check_unique,
+    present,
     read_csv,
 )
 from efclab.reports.style import CONTENT_RECT, STRATEGY_ORDER, sort_strategies, strategy_label, strategy_line_style
@@ -57,7 +58,7 @@ def load_sweep(results_directory: Path) -> SectionData:
     notes = [f"{frame['strategy'].nunique()} strategies, {frame['frequency_Hz'].nunique()} frequencies"]
     beta_path = results_directory / SWEEP_BETA_STUDY
     beta_frame = None
-    if beta_path.exists():
+    if present(beta_path):
         beta_frame = read_csv(beta_path, required=BETA_COLUMNS, numeric=BETA_COLUMNS)
         check_range(beta_path, beta_frame, "beta", lower=0.0)
         check_range(beta_path, beta_frame, "frequency_Hz", lower=1e-6)

@@ -28,6 +28,7 @@ from efclab.reports.results import (
     TUNE_RESULT,
     MissingResultsError,
     finite_number,
+    present,
     read_csv,
     read_json,
     require_file,
@@ -78,12 +79,12 @@ def load_tune(results_directory: Path) -> SectionData:
     result_path = results_directory / TUNE_RESULT
     grid_path = results_directory / TUNE_GRID
     config_path = results_directory / TUNE_CONFIG
-    if not result_path.exists() and not grid_path.exists():
+    if not present(result_path) and not present(grid_path):
         raise MissingResultsError(f"{result_path}: missing (and {grid_path}: missing)")
     content: dict = {"search": None, "grid": None, "config": None}
     files: list[Path] = []
     notes: list[str] = []
-    if result_path.exists():
+    if present(result_path):
         payload = read_json(result_path)
         require_keys(result_path, payload, ("best", "evaluations", "starts", "log_file"))
         if not isinstance(payload["starts"], list):
@@ -110,13 +111,13 @@ def load_tune(results_directory: Path) -> SectionData:
         notes.append(f"{payload['evaluations']} evaluations, {len(payload['starts'])} starts")
     else:
         notes.append("search absent")
-    if grid_path.exists():
+    if present(grid_path):
         grid, profiles = read_evaluation_log(grid_path)
         if grid.duplicated(subset=["c_sky_Ns_per_m", "alpha"]).any():
             raise InputError(f"{grid_path}: more than one row for a (c_sky_Ns_per_m, alpha) point")
         summary = None
         summary_path = grid_path.with_suffix(".json")
-        if summary_path.exists():
+        if present(summary_path):
             summary = read_json(summary_path)
             files.append(summary_path)
         content["grid"] = {"log": grid, "profiles": profiles, "summary": summary}
@@ -124,7 +125,7 @@ def load_tune(results_directory: Path) -> SectionData:
         notes.append(f"grid of {len(grid)} points")
     else:
         notes.append("grid absent")
-    if config_path.exists():
+    if present(config_path):
         try:
             with open(config_path, "rb") as stream:
                 content["config"] = tomllib.load(stream)
