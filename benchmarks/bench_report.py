@@ -23,7 +23,7 @@ from reports_testkit import (  # noqa: E402
     write_tune_results,
 )
 
-import efclab.reports.document as document  # noqa: E402
+import efclab.reports.pages as report_pages  # noqa: E402
 from efclab.reports import build_report  # noqa: E402
 from efclab.reports.style import CONTENT_RECT  # noqa: E402
 
@@ -40,27 +40,38 @@ def results_folder(base: Path) -> Path:
     return directory
 
 
-def timed_build(directory: Path, output: Path) -> tuple[float, int]:
+def timed_build(directory: Path, output: Path, sections: tuple[str, ...] = ("all",)) -> tuple[float, int]:
     started = time.perf_counter()
-    summary = build_report(directory, output, ["all"])
+    summary = build_report(directory, output, list(sections))
     return time.perf_counter() - started, summary.page_count
 
 
 def main() -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--smallest", action="store_true", help="one build, no comparison (a smoke test of this script)"
+    )
+    arguments = parser.parse_args()
     with tempfile.TemporaryDirectory() as temporary:
         directory = results_folder(Path(temporary))
+        if arguments.smallest:
+            seconds, count = timed_build(directory, Path(temporary) / "smallest.pdf", ("sweep",))
+            print(f"report of {count} pages in {seconds:.2f} s (--smallest: the sweep section, no layout comparison)")
+            return
         timed_build(directory, Path(temporary) / "warm-up.pdf")  # font cache, imports
         fixed_s, pages = timed_build(directory, Path(temporary) / "fixed.pdf")
-        original = document.Figure.subplots_adjust
+        original = report_pages.Figure.subplots_adjust
 
         def constrained(self, **_margins):
             self.set_layout_engine("constrained", rect=CONTENT_RECT, h_pad=0.08, w_pad=0.08)
 
-        document.Figure.subplots_adjust = constrained
+        report_pages.Figure.subplots_adjust = constrained
         try:
             constrained_s, _ = timed_build(directory, Path(temporary) / "constrained.pdf")
         finally:
-            document.Figure.subplots_adjust = original
+            report_pages.Figure.subplots_adjust = original
     print(f"report of {pages} pages: fixed margins {fixed_s:.1f} s ({pages / fixed_s:.2f} pages/s)")
     print(f"same report with constrained layout: {constrained_s:.1f} s")
     print(f"constrained / fixed = {constrained_s / fixed_s:.2f}")

@@ -66,7 +66,7 @@ def whole_sweep(quick: bool) -> None:
     from efclab.control.strategies import STRATEGY_NAMES
     from efclab.simulate.sweep import DEFAULT_FREQUENCIES_HZ, SweepSettings, run_sweep
 
-    frequencies = DEFAULT_FREQUENCIES_HZ[::5] if quick else DEFAULT_FREQUENCIES_HZ
+    frequencies = DEFAULT_FREQUENCIES_HZ[::25] if quick else DEFAULT_FREQUENCIES_HZ
     print(f"2. the sweep: {len(STRATEGY_NAMES)} strategies x {len(frequencies)} frequencies")
     rows = []
     for executor, workers, label in (
@@ -89,7 +89,9 @@ def whole_sweep(quick: bool) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="shorter runs (a smoke test of this script)")
+    parser.add_argument(
+        "--quick", "--smallest", dest="quick", action="store_true", help="shorter runs (a smoke test of this script)"
+    )
     parser.add_argument("--cold", action="store_true", help="start from an empty compile cache")
     arguments = parser.parse_args()
     load = os.getloadavg()

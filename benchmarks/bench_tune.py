@@ -345,7 +345,12 @@ def main(argv: list[str] | None = None) -> int:
         "--save", help="folder to save the real runs' results and grids in (grids found there are reused)"
     )
     parser.add_argument("--fix-beta", type=float, help="hold beta at this value in the real runs")
+    parser.add_argument(
+        "--smallest", action="store_true", help="seconds: every default section on tiny budgets (a smoke test)"
+    )
     arguments = parser.parse_args(argv)
+    if arguments.smallest:
+        arguments.trials, arguments.budget, arguments.cost, arguments.evaluations = 2, 12, 0.005, 4
     for section in arguments.section:
         if section == "methods":
             bench_methods(arguments.trials, arguments.budget)
