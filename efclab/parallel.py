@@ -18,6 +18,7 @@ import contextlib
 import logging
 import multiprocessing
 import os
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from typing import Any
@@ -47,27 +48,58 @@ def cap_threads() -> None:
 
 # How often a worker looks whether its parent is still there, s: an orphan ends within this time.
 PARENT_CHECK_INTERVAL_S = 0.5
+# How long a terminated worker may take to unwind its task (remove its temporary folders), s.
+UNWIND_S = 0.5
+
+
+def _kill_children() -> None:
+    """Kill this process's descendants (gcc and its cc1 compiling a loop): they would outlive a stopped worker.
+
+    psutil comes with dask's distributed; without it the task's own clean-up (subprocess.run kills its direct
+    child) still runs.
+    """
+    try:
+        import psutil
+    except ImportError:  # pragma: no cover - distributed depends on psutil
+        return
+    for child in psutil.Process().children(recursive=True):
+        try:
+            child.kill()
+        except psutil.Error:
+            pass
 
 
 def start_worker(parent_pid: int) -> None:
-    """The pool's initializer: cap the threads, ignore Ctrl-C, and end the worker when its parent is gone.
+    """The pool's initializer: cap the threads, ignore Ctrl-C, end the worker cleanly on SIGTERM or orphaning.
 
     Ctrl-C reaches the whole process group; the parent alone answers it (and stops the pool), so a worker
-    ignores SIGINT instead of printing a traceback per task. A parent killed by SIGKILL cannot stop its pool:
-    a daemon thread sees the parent process change (the worker was re-parented) and exits the worker at once,
-    which also lets the pool's resource tracker end (its last user is gone).
+    ignores SIGINT instead of printing a traceback per task. SIGTERM (the pool's terminate) unwinds the running
+    task like an exception, so that its own children (gcc compiling a loop) are killed and its temporary folders
+    removed, and the worker then exits. A parent killed by SIGKILL cannot stop its pool: a daemon thread sees
+    the parent change (the worker was re-parented) and terminates the worker the same way, which also lets the
+    pool's resource tracker end (its last user is gone).
     """
     import signal
     import threading
-    import time
 
     cap_threads()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    terminating = threading.Event()
+
+    def unwind(signal_number: int, frame: object) -> None:
+        terminating.set()
+        _kill_children()
+        raise SystemExit(128 + signal_number)
+
+    signal.signal(signal.SIGTERM, unwind)
 
     def exit_with_parent() -> None:
-        while os.getppid() == parent_pid:
-            time.sleep(PARENT_CHECK_INTERVAL_S)
-        os._exit(1)
+        while os.getppid() == parent_pid and not terminating.is_set():
+            terminating.wait(PARENT_CHECK_INTERVAL_S)
+        if not terminating.is_set():
+            os.kill(os.getpid(), signal.SIGTERM)  # orphaned: unwind as if the pool had terminated us
+        time.sleep(UNWIND_S)
+        os._exit(1)  # the task (or the pool's loop) swallowed the SystemExit: end regardless
 
     threading.Thread(target=exit_with_parent, name="efclab-parent-watch", daemon=True).start()
 

@@ -34,7 +34,9 @@ _FALLBACK_COLOURS = ("#56B4E9", "#F0E442", "#7F3C8D", "#11A579", "#3969AC")
 
 
 def strategy_label(name: str) -> str:
-    """The paper's label of a strategy (a name it does not know is its own label)."""
+    """The paper's label of a strategy (a tuned EFC column efc:<label> is "EFC <label>"; another name is its own)."""
+    if name.startswith("efc:"):
+        return "EFC " + name[len("efc:") :]
     return STRATEGY_LABELS.get(name, name)
 
 

@@ -621,6 +621,7 @@ def write_controller_config(
         damper_command=command() if callable(command) else None,
         sensing=getattr(objective, "sensing_settings", None),
         provenance=provenance,
+        isolation_stiffness_N_per_m=best.get("k_sc_N_per_m", SECONDARY_LATERAL_STIFFNESS_N_PER_M),
     )
     config.write(path)
     return config

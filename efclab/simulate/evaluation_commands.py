@@ -83,7 +83,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=int,
         default=0,
         metavar="N",
-        help="also the index table on seeds 0..N-1: indices_by_seed.csv, indices_mean.csv, rankings.csv (default 0)",
+        help="also the index table on seeds 0..N-1: indices_by_seed.csv, indices_mean.csv, rankings.csv, "
+        "paired_differences.csv and condition_rankings.csv (95 %% t-intervals against soft) (default 0)",
+    )
+    compare.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        metavar="[LABEL=]EFC.toml",
+        help="a tuned EFC config (efclab tune --out): an extra column efc:LABEL (default label: tuned) in the "
+        "tables, bars, spectra and moving Sperling; repeatable",
     )
     compare.add_argument("--json", action="store_true", help="print a JSON summary")
     _add_common(compare)
@@ -211,8 +220,10 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
     from efclab.simulate.conditions import check_condition
     from efclab.simulate.damper_choice import describe_damper, load_damper
     from efclab.simulate.evaluation_settings import parse_strategies
+    from efclab.simulate.tuned_controllers import read_tuned_controllers
 
     names = parse_strategies(arguments.strategies)
+    controllers = read_tuned_controllers(arguments.controller)
     skip = {item.strip() for item in arguments.skip.split(",") if item.strip()}
     unknown = skip - {"ramp", "delay"}
     if unknown:
@@ -228,6 +239,7 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
         ramp=None if "ramp" in skip else settings.ramp,
         delay=None if "delay" in skip else settings.delay,
         table_seeds=tuple(range(arguments.table_seeds)),
+        controllers=controllers,
     )
     for profile, speed in settings.conditions:
         check_condition(profile, speed)
@@ -245,7 +257,13 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
     written = write_compare(result, folder, figures=not arguments.no_figures)
     summary = {"settings": settings.as_dict(), "damper": describe_damper(damper), "quick": arguments.quick}
     write_json_atomic(
-        folder / "compare.manifest.json", manifest("efclab compare", summary, _input_files(arguments), seed)
+        folder / "compare.manifest.json",
+        manifest(
+            "efclab compare",
+            summary,
+            [*_input_files(arguments), *(Path(controller.source) for controller in controllers if controller.source)],
+            seed,
+        ),
     )
     if arguments.json:
         print(

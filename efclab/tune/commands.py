@@ -105,8 +105,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--fix-beta",
         type=float,
         metavar="B",
-        help="hold beta at B s/m instead of searching 0-50 (the paper's grid holds 20)",
+        help="hold beta at B s/m instead of searching 0-3000 s/m on a log scale (the paper's grid holds 20)",
     )
+    tune.add_argument(
+        "--free",
+        action="append",
+        choices=("k_sc",),
+        default=[],
+        help="also search the isolation gain k_sc (0.1-10 k_s, log scale; default: held at k_s = 3.8e5 N/m)",
+    )
+    tune.add_argument(
+        "--pareto",
+        action="store_true",
+        help="search the (W_tos, J_tos, D_tos) Pareto front with NSGA-II instead of minimising L_tos; writes "
+        "pareto.json and pareto_front.csv beside --out, and the front's L_tos optimum as --out",
+    )
+    tune.add_argument("--population", type=int, default=20, help="NSGA-II population with --pareto (default 20)")
     tune.add_argument(
         "--recheck-seeds",
         type=int,
@@ -146,12 +160,12 @@ def _check_common(arguments: argparse.Namespace) -> Path | None:
 
 
 def run_tune(arguments: argparse.Namespace) -> int:
-    from efclab.export.config import write_controller_config
     from efclab.fileio import manifest, write_json_atomic
     from efclab.parallel import open_executor
     from efclab.tune.objective import prepared
-    from efclab.tune.optimise import OptimiserSettings, optimise, recheck_on_fresh_seeds
+    from efclab.tune.optimise import OptimiserSettings
     from efclab.tune.space import SearchSpace
+    from efclab.tune.tuning import tune_and_save
 
     damper = _check_common(arguments)
     check_range(arguments.budget, "--budget", 1, MAXIMUM_BUDGET)
@@ -161,10 +175,10 @@ def run_tune(arguments: argparse.Namespace) -> int:
     out = check_output_file(arguments.out, "--out", (".toml",))
     for beside in ("tune.json", "evaluations.csv", "tune.manifest.json"):
         check_output_file(out.parent / beside, "--out")
+    if arguments.pareto:
+        return _run_pareto(arguments, damper, out)
     try:
-        space = SearchSpace()
-        if arguments.fix_beta is not None:
-            space = SearchSpace(beta_bounds=(arguments.fix_beta, arguments.fix_beta))
+        space = SearchSpace.default(free_k_sc="k_sc" in arguments.free, fix_beta=arguments.fix_beta)
         settings = OptimiserSettings(
             method=arguments.method, budget=arguments.budget, starts=arguments.starts, seed=arguments.seed, space=space
         )
@@ -176,14 +190,8 @@ def run_tune(arguments: argparse.Namespace) -> int:
         _progress(settings.budget, not arguments.json, "tune") as progress,
     ):
         objective = prepared(objective, executor)
-        result = optimise(objective, settings, executor, progress)
-        if arguments.recheck_seeds and result.best_point is not None and hasattr(objective, "with_seed"):
-            fresh = [arguments.seed + offset for offset in range(1, arguments.recheck_seeds + 1)]
-            result = recheck_on_fresh_seeds(objective, result, fresh, executor)
-    result.save(out.parent / "tune.json", out.parent / "evaluations.csv")
-    if result.best_point is None:
-        raise EfclabError(f"every one of the {result.evaluations} evaluations failed; see {out.parent}/evaluations.csv")
-    write_controller_config(out, result=result, objective=objective, damper_file=damper)
+        fresh = [arguments.seed + offset for offset in range(1, arguments.recheck_seeds + 1)]
+        result = tune_and_save(objective, settings, executor, out, progress, fresh, damper)
     inputs = [damper] if damper is not None else []
     write_json_atomic(
         out.parent / "tune.manifest.json",
@@ -198,12 +206,74 @@ def run_tune(arguments: argparse.Namespace) -> int:
     if arguments.json:
         print(json.dumps(summary))
     else:
-        best = summary["best"]
-        print(
-            f"best L_tos = {best['L_tos']:.5f} at c_sky = {best['c_sky_Ns_per_m']:.6g} N*s/m, alpha = "
-            f"{best['alpha']:.4f}, beta = {best['beta']:.3f} s/m ({result.evaluations} evaluations, "
-            f"{result.stop_reason}); wrote {out}"
+        described = _describe_best(summary["best"])
+        print(f"best {described} ({result.evaluations} evaluations, {result.stop_reason}); wrote {out}")
+        _print_on_bound(summary["on_bound_side"])
+    return 0
+
+
+def _describe_best(best: dict[str, float]) -> str:
+    return (
+        f"L_tos = {best['L_tos']:.5f} at c_sky = {best['c_sky_Ns_per_m']:.6g} N*s/m, alpha = {best['alpha']:.4f}, "
+        f"beta = {best['beta']:.4g} s/m, k_sc = {best['k_sc_N_per_m']:.4g} N/m"
+    )
+
+
+def _print_on_bound(on_bound: dict[str, str]) -> None:
+    if on_bound:
+        sides = ", ".join(f"{name} at its {side} bound" for name, side in sorted(on_bound.items()))
+        print(f"note: the best point lies on the search space's boundary ({sides})", file=sys.stderr)
+
+
+def _run_pareto(arguments: argparse.Namespace, damper: Path | None, out: Path) -> int:
+    """``tune --pareto``: the NSGA-II front, its files beside ``--out``, and the front's L_tos optimum as --out."""
+    from efclab.export.config import write_controller_config
+    from efclab.fileio import manifest, write_json_atomic
+    from efclab.parallel import open_executor
+    from efclab.tune.objective import prepared
+    from efclab.tune.pareto import ParetoSettings, pareto_front
+    from efclab.tune.space import SearchSpace
+
+    for beside in ("pareto.json", "pareto_front.csv", "pareto_evaluations.csv", "pareto.manifest.json"):
+        check_output_file(out.parent / beside, "--out")
+    try:
+        space = SearchSpace.default(free_k_sc="k_sc" in arguments.free, fix_beta=arguments.fix_beta)
+        settings = ParetoSettings(
+            budget=arguments.budget, population=arguments.population, seed=arguments.seed, space=space
         )
+    except ValueError as error:
+        raise InputError(str(error)) from None
+    objective = build_objective(arguments.objective, arguments.profile, damper, arguments.seed, arguments.duration)
+    with (
+        open_executor(arguments.workers, arguments.scheduler) as executor,
+        _progress(settings.budget, not arguments.json, "pareto") as progress,
+    ):
+        objective = prepared(objective, executor)
+        result = pareto_front(objective, settings, executor, progress)
+    result.save(out.parent / "pareto.json", out.parent / "pareto_front.csv", out.parent / "pareto_evaluations.csv")
+    if result.best_point is None:
+        raise EfclabError(
+            f"every one of the {result.evaluations} evaluations failed; see {out.parent}/pareto_evaluations.csv"
+        )
+    write_controller_config(out, result=result, objective=objective, damper_file=damper)
+    write_json_atomic(
+        out.parent / "pareto.manifest.json",
+        manifest(
+            "tune --pareto",
+            {**settings.as_dict(), "profile": arguments.profile, "objective": arguments.objective},
+            [damper] if damper is not None else [],
+            seed=arguments.seed,
+        ),
+    )
+    summary = result.summary()
+    if arguments.json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"front of {len(summary['front'])} points from {result.evaluations} evaluations; L_tos optimum "
+            f"{_describe_best(summary['L_tos_optimum'])}; wrote {out.parent / 'pareto_front.csv'} and {out}"
+        )
+        _print_on_bound(summary["on_bound_side"])
     return 0
 
 

@@ -32,9 +32,9 @@ from efclab.reports.results import (
     read_csv,
     present,
 )
+from efclab.reports.sections.compare_statistics import check_strategy_column, load_statistics, render_statistics
 from efclab.reports.style import (
     CONTENT_RECT,
-    STRATEGY_ORDER,
     profile_label,
     sort_strategies,
     strategy_color,
@@ -90,7 +90,7 @@ def _condition_csv(path: Path, value_columns: tuple[str, ...], key: str | None):
         numeric=("speed_km_per_h", *value_columns),
         text=("profile", "strategy"),
     )
-    check_choices(path, frame, "strategy", STRATEGY_ORDER)
+    check_strategy_column(path, frame)  # the seven, or tuned EFC columns efc:<label>
     check_choices(path, frame, "profile", ("lm", "worn"))
     check_range(path, frame, "speed_km_per_h", lower=1e-6)
     check_unique(path, frame, (*CONDITION, "strategy") + ((key,) if key else ()))
@@ -152,6 +152,11 @@ def load_compare(results_directory: Path) -> SectionData:
         files.append(delay_path)
     else:
         notes.append("delay.csv absent")
+    content["statistics"] = load_statistics(results_directory)
+    if content["statistics"] is not None:
+        files += content["statistics"]["files"]
+    else:
+        notes.append("paired_differences.csv absent (no --table-seeds)")
     return SectionData(content=content, files=tuple(files), notes=tuple(notes))
 
 
@@ -212,6 +217,8 @@ def render_compare(data: SectionData, pages: PageCollector) -> None:
         _speed_ramp_page(content["speed_ramp"], pages)
     if content["delay"] is not None:
         _delay_page(content["delay"], pages)
+    if content.get("statistics") is not None:
+        render_statistics(content["statistics"], pages)
 
 
 def _value(indices, condition, strategy, column) -> float:

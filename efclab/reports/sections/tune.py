@@ -34,6 +34,7 @@ from efclab.reports.results import (
     require_file,
     require_keys,
 )
+from efclab.reports.sections.tune_pareto import load_pareto, render_pareto
 from efclab.reports.style import CONTENT_RECT, profile_label
 from efclab.reports.tables import Table, draw_table, format_number
 
@@ -79,7 +80,8 @@ def load_tune(results_directory: Path) -> SectionData:
     result_path = results_directory / TUNE_RESULT
     grid_path = results_directory / TUNE_GRID
     config_path = results_directory / TUNE_CONFIG
-    if not present(result_path) and not present(grid_path):
+    pareto = load_pareto(results_directory)
+    if not present(result_path) and not present(grid_path) and pareto is None:
         raise MissingResultsError(f"{result_path}: missing (and {grid_path}: missing)")
     content: dict = {"search": None, "grid": None, "config": None}
     files: list[Path] = []
@@ -134,6 +136,10 @@ def load_tune(results_directory: Path) -> SectionData:
         files.append(config_path)
     else:
         notes.append("efc.toml absent")
+    content["pareto"] = pareto
+    if pareto is not None:
+        files += pareto["files"]
+        notes.append(f"Pareto front of {len(pareto['front'])} points")
     return SectionData(content=content, files=tuple(files), notes=tuple(notes))
 
 
@@ -144,6 +150,8 @@ def render_tune(data: SectionData, pages: PageCollector) -> None:
         grid_best = _grid_pages(content["grid"], pages)
     if content["search"] is not None:
         _search_pages(content["search"], pages, grid_best)
+    if content.get("pareto") is not None:
+        render_pareto(content["pareto"], pages, content["grid"]["log"] if content["grid"] is not None else None)
     if content["config"] is not None:
         _config_page(content["config"], pages)
 
@@ -156,6 +164,9 @@ def _search_pages(search: dict, pages: PageCollector, grid_best: float | None) -
         f"method {method}, seed {result.get('seed', '?')}, {result['evaluations']} evaluations "
         f"({result.get('failed_evaluations', 0)} failed), stop reason: {result.get('stop_reason', '?')}"
     )
+    on_bound = result.get("on_bound_side") or {}
+    if on_bound:
+        subtitle += "; best point ON THE BOUND: " + ", ".join(f"{k} ({v})" for k, v in sorted(on_bound.items()))
     figure = pages.new_page("Tuning: best point and per-start results", subtitle, constrained=False)
     left, bottom, width, height = CONTENT_RECT
     best_rows = []
