@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import ctypes
 import logging
-import shutil
-import subprocess
 import tempfile
 from collections import deque
 from collections.abc import Sequence
@@ -123,20 +121,32 @@ class CLibraryController(ControllerInstance):
         return float(self._outputs[0])
 
 
-def compile_c_library(config_path: str | Path, folder: str | Path | None = None) -> Path:
-    """Generate the C code of a config (``efclab export --c-code``) and compile it (gcc -O2) into a library."""
+def compile_c_library(config_path: str | Path) -> Path:
+    """The C code of a config (``efclab export --c-code``) compiled (gcc -O2) into a library, cached by its code.
+
+    The four generated files are joined into one translation unit (the headers in place of their includes), so
+    the library is :func:`efclab.codegen.cached_library`'s: compiled once per code, compiler and machine.
+    """
+    from efclab.codegen import cached_library
     from efclab.export.c_code import generate_c_code
     from efclab.export.fmu import FMU_COMPILER
 
-    if shutil.which(FMU_COMPILER.command) is None:
+    with tempfile.TemporaryDirectory(prefix="efclab-controller-") as folder:
+        files = {path.name: path.read_text(encoding="utf-8") for path in generate_c_code(config_path, folder)}
+    code = "\n".join(
+        files[name]
+        for name in (
+            "efclab_controller_step.h",
+            "efclab_controller.h",
+            "efclab_controller_step.c",
+            "efclab_controller.c",
+        )
+    )
+    code = "\n".join(line for line in code.splitlines() if not line.startswith('#include "'))
+    built = cached_library(code, FMU_COMPILER, prefix="efclab_controller")
+    if built is None:
         raise InputError(f"running an exported C controller needs the C compiler '{FMU_COMPILER.command}'")
-    folder = Path(folder) if folder is not None else Path(tempfile.mkdtemp(prefix="efclab-controller-"))
-    written = generate_c_code(config_path, folder / "c")
-    sources = [str(path) for path in written if path.suffix == ".c"]
-    library = folder / "libefclab_controller.so"
-    command = [FMU_COMPILER.command, *FMU_COMPILER.flags, "-fPIC", "-shared", *sources, "-lm", "-o", str(library)]
-    subprocess.run(command, check=True, capture_output=True, text=True)
-    return library
+    return built[1]
 
 
 class FMUController(ControllerInstance):
@@ -272,10 +282,14 @@ def run_loop_with_controllers(
     constants = loop.constants(parameters)
     steps = inputs.shape[0]
     dt = loop.settings.control_step_s
-    measured = [
-        [loop.output_names.index(f"controller_{j + 1}_measured_{name}") for name in _MEASURED_NAMES]
-        for j in range(len(loop.dampers))
-    ]
+    count = len(loop.dampers)
+    measured = np.array(
+        [
+            loop.output_names.index(f"controller_{j + 1}_measured_{name}")
+            for j in range(count)
+            for name in _MEASURED_NAMES
+        ]
+    )
     level_index = [piece.start for piece in loop.slices["strategy"]]
     states = np.empty((steps + 1, loop.state_size))
     outputs = np.empty((steps, len(loop.output_names)))
@@ -296,7 +310,7 @@ def run_loop_with_controllers(
         started = time.perf_counter()
         next_states, row = stepper.run(state, inputs[k : k + 1], constants)
         plant_seconds += time.perf_counter() - started
-        raw_rows = [row[0, indices] for indices in measured]
+        raw_rows = list(row[0, measured].reshape(count, len(_MEASURED_NAMES)))
         started = time.perf_counter()
         if exchange is not None:
             commands = list(exchange(k, k * dt, raw_rows))
@@ -343,10 +357,19 @@ _MEASURED_NAMES = (
 )
 
 
+_PLANT_LOOPS: dict[tuple, Any] = {}  # one built plant per structure and process: the symbolic step is costly
+_PLANT_LOOPS_SIZE = 16
+
+
 def plant_loop(profile: str, speed_km_per_h: float, damper: DamperModel, settings: Any, substeps: int | None = None):
-    """The evaluation's closed loop of a condition with :class:`ExternalCommand` in place of the strategies."""
+    """The evaluation's closed loop of a condition with :class:`ExternalCommand` in place of the strategies.
+
+    Loops of one damper, substeps and settings structure share one symbolic step and compiled library across
+    speeds and profiles (:meth:`ClosedLoop.with_vehicle`), as the evaluation's own loop cache does.
+    """
     from efclab.simulate.closed_loop import ClosedLoop
     from efclab.simulate.conditions import SUBSTEP_DEFLECTION_RATE_M_PER_S, condition_vehicle, stable_substeps
+    from efclab.simulate.damper_choice import damper_key
 
     vehicle = condition_vehicle(profile, float(speed_km_per_h))
     substeps = substeps or settings.substeps
@@ -359,14 +382,17 @@ def plant_loop(profile: str, speed_km_per_h: float, damper: DamperModel, setting
             SUBSTEP_DEFLECTION_RATE_M_PER_S,
             settings.integrator,
         )
+    structure = (damper_key(damper), substeps, settings.structure_key())
+    template = _PLANT_LOOPS.get(structure)
+    if template is not None:
+        return template.with_vehicle(vehicle)
     count = vehicle.damper_count
-    return ClosedLoop(
-        vehicle,
-        [damper] * count,
-        [ExternalCommand() for _ in range(count)],
-        None,
-        settings.simulation_settings(substeps),
-    )
+    strategies = [ExternalCommand() for _ in range(count)]
+    loop = ClosedLoop(vehicle, [damper] * count, strategies, None, settings.simulation_settings(substeps))
+    if len(_PLANT_LOOPS) >= _PLANT_LOOPS_SIZE:
+        _PLANT_LOOPS.pop(next(iter(_PLANT_LOOPS)))
+    _PLANT_LOOPS[structure] = loop
+    return loop
 
 
 def run_exported_evaluation(

@@ -364,7 +364,7 @@ def _prepare_artifact(path: Path, folder: Path) -> dict[str, str]:
         return {"unzipped": str(extract(str(path), str(folder / "fmu")))}
     from efclab.export.closed_loop import compile_c_library
 
-    return {"library": str(compile_c_library(path, folder))}
+    return {"library": str(compile_c_library(path))}
 
 
 def latency_summary(latencies_ns: list[int]) -> dict[str, float]:
