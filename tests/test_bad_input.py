@@ -131,6 +131,12 @@ def work(tmp_path_factory) -> Path:
     write_source_text(root / "one_row" / "5mm3Hz0A.txt", 1)
     write_source_text(root / "three_rows" / "10mm1Hz0A.txt", 3)
     write_source_text(root / "source" / "5mm3Hz0A.txt", 2000)
+    from efclab.export.commands import write_strategy_config
+
+    write_strategy_config("efc", str(root / "efc.toml"))
+    config = (root / "efc.toml").read_text(encoding="utf-8")
+    assert "c_sky_Ns_per_m = 110000.0" in config
+    (root / "c_sky_1e30.toml").write_text(config.replace("c_sky_Ns_per_m = 110000.0", "c_sky_Ns_per_m = 1e30"))
     sweep = root / "bad_sweep" / "sweep"
     sweep.mkdir(parents=True)
     sweep_rows = ["strategy,frequency_Hz,transmissibility,hc_max_J,lambda_mean"]
@@ -165,6 +171,10 @@ REFUSED = [
     ("compare track UTF-16", ["compare", "--out", "out", "--track", "utf16.toml"], "UTF-16"),
     ("export binary", ["export", "binary.toml", "--c-code", "out/c"], "binary file"),
     ("export folder", ["export", "folder.toml", "--c-code", "out/c"], "is a folder"),
+    ("export c_sky 1e30", ["export", "c_sky_1e30.toml", "--c-code", "out/c"], "valid [0, 1e+07] N*s/m"),
+    ("export fmu extension", ["export", "efc.toml", "--c-code", "out/c", "--fmu", "out/x.zip"], "'.zip'"),
+    ("report out is a folder", ["report", "sweep", "--from", "bad_sweep", "--out", "out"], "is a folder"),
+    ("report out extension", ["report", "sweep", "--from", "bad_sweep", "--out", "out/r.png"], "'.png'"),
     ("modes damping 1e12", ["modes", "--damping", "1e12"], "valid [0, 1e+07]"),
     ("modes speed 1e6", ["modes", "--speed", "1e6"], "valid (0, 400]"),
     ("identify seed -1", [*IDENTIFY, "--seed", "-1"], "--seed"),
@@ -422,3 +432,43 @@ def test_sigterm_during_a_write_leaves_no_temporary_file(tmp_path):
         process.terminate()
         assert process.wait(timeout=10) == 143
     assert list(tmp_path.iterdir()) == []
+
+
+RUN_COMPARE_STAGE = r"""
+import sys
+from efclab.cli import install_signal_handlers
+from efclab.pipeline import RunSettings, run_main_job
+
+if __name__ == "__main__":
+    install_signal_handlers()
+    try:
+        run_main_job(sys.argv[1], RunSettings(quick=True, progress=False, stages=("compare",)))
+    except KeyboardInterrupt:
+        sys.exit(130)
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads process groups from /proc")
+def test_ctrl_c_during_the_runs_compare_stage_is_answered_within_two_seconds(tmp_path):
+    script = tmp_path / "run_compare.py"
+    script.write_text(RUN_COMPARE_STAGE, encoding="utf-8")
+    process = subprocess.Popen(
+        [sys.executable, str(script), str(tmp_path / "results")], start_new_session=True, stderr=subprocess.PIPE
+    )
+    try:
+        _wait_for_workers(process.pid, 2)
+        time.sleep(5)  # into the simulations (or their compilation)
+        signalled = time.monotonic()
+        os.kill(process.pid, signal.SIGINT)
+        process.communicate(timeout=30)
+        assert process.returncode == 130 and time.monotonic() - signalled < 2.5
+        deadline = time.monotonic() + 5
+        while _processes_of_group(process.pid) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _processes_of_group(process.pid) == []
+        manifest = json.loads((tmp_path / "results" / "manifest.json").read_text(encoding="utf-8"))
+        assert manifest["settings"]["stages"][-1]["status"] == "interrupted" and manifest["files"] == {}
+    finally:
+        for line in _processes_of_group(process.pid):
+            os.kill(int(line.split()[0]), signal.SIGKILL)

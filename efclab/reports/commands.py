@@ -23,9 +23,11 @@ def register(subparsers) -> None:
 
 
 def _report(arguments: argparse.Namespace) -> int:
+    from efclab.fileio import check_output_file
     from efclab.reports.document import build_report
 
     output = arguments.out if arguments.out is not None else arguments.results / "report.pdf"
+    check_output_file(output, "--out", (".pdf",))
     summary = build_report(arguments.results, output, [arguments.section])
     absent = f"; absent: {', '.join(summary.absent)}" if summary.absent else ""
     print(f"{summary.path}: {summary.page_count} pages ({', '.join(summary.included)}{absent})")
