@@ -14,7 +14,7 @@ Prints, measured in this one run on one core (CPU time of the process beside wal
 
 The closed loop is the evaluation's (efclab.simulate.loop_cache, full_vehicle_runs): the calibrated random track
 (seed 0), the 30 Hz Butterworth sensing chain, 1 ms control step, the identified MR damper (``--damper FILE`` for
-another). ``--smallest`` runs it all in a few seconds (2 s runs, one condition, two strategies: a smoke test).
+another). ``--smallest`` runs it all in a few seconds (2 s runs, one condition, one strategy: a smoke test).
 
     python benchmarks/bench_full_vehicle.py [--smallest] [--damper FILE] [--repeats 5] [--skip-accuracy]
 """
@@ -28,6 +28,7 @@ for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
+import math  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -42,40 +43,46 @@ SWITCHING = ("add", "shadd")
 INTEGRATORS = ("rk4", "exponential")
 
 
-def timed_runs(compiled, track: np.ndarray, repeats: int) -> tuple[float, float, object]:
-    """Best wall time and best CPU time of ``repeats`` runs, s, and the last result."""
-    times, cpu_times = [], []
-    for _ in range(max(1, repeats)):
-        started, cpu_started = time.perf_counter(), time.process_time()
-        result = compiled.simulator.simulate(track)
-        times.append(time.perf_counter() - started)
-        cpu_times.append(time.process_time() - cpu_started)
-    return min(times), min(cpu_times), result
-
-
 def speed(damper, simulated_s: float, repeats: int, reference_s: float) -> None:
-    """Time one EFC run with each integrator; the RK4 loop against the NumPy reference."""
+    """Time one EFC run with each integrator (runs interleaved, best of ``repeats``); RK4 against NumPy."""
     base = dataclasses.replace(
         evaluation_settings.EvaluationSettings(), duration_s=max(simulated_s, 5.0), lead_in_s=0.0, fade_in_s=0.0
     )
     print(f"damper: {type(damper).__name__}; condition LM 80 km/h, EFC on both bogies, {simulated_s:g} s simulated")
-    rates = {}
-    results = {}
+    loops = {}
     for integrator in INTEGRATORS:
         settings = dataclasses.replace(base, integrator=integrator)
         started = time.perf_counter()
         compiled = loop_cache.compiled_condition("lm", 80.0, "efc", damper, settings)
         build_s = time.perf_counter() - started
         track = conditions.condition_track_inputs(compiled.vehicle, 0, settings).values
-        track = track[: round(simulated_s / settings.control_step_s) + 1]
-        wall, cpu, result = timed_runs(compiled, track, repeats)
-        rates[integrator] = (simulated_s / wall, simulated_s / cpu, wall, cpu)
-        results[integrator] = (compiled, track, result)
-        print(
-            f"  {integrator:>11}: {compiled.loop.settings.substeps} substeps, build/load {build_s:.2f} s; "
-            f"{wall * 1e3:.1f} ms wall, {cpu * 1e3:.1f} ms CPU (best of {max(1, repeats)}): "
-            f"{simulated_s / wall:.0f}x real time, {simulated_s / cpu:.0f}x per core by CPU time"
+        loops[integrator] = (compiled, track[: round(simulated_s / settings.control_step_s) + 1], build_s)
+    wall = {integrator: math.inf for integrator in INTEGRATORS}
+    cpu = dict(wall)
+    results = {}
+    # Interleaved, so that a change of the machine's load between them does not favour either.
+    for _ in range(max(1, repeats)):
+        for integrator, (compiled, track, _) in loops.items():
+            started, cpu_started = time.perf_counter(), time.process_time()
+            results[integrator] = compiled.simulator.simulate(track)
+            wall[integrator] = min(wall[integrator], time.perf_counter() - started)
+            cpu[integrator] = min(cpu[integrator], time.process_time() - cpu_started)
+    rates = {}
+    for integrator, (compiled, _, build_s) in loops.items():
+        rates[integrator] = (
+            simulated_s / wall[integrator],
+            simulated_s / cpu[integrator],
+            wall[integrator],
+            cpu[integrator],
         )
+        print(
+            f"  {integrator:>11}: {compiled.loop.settings.substeps} substeps, "
+            f"{compiled.loop.step_functions()[0].n_instructions()} operations in the compiled step, build/load "
+            f"{build_s:.2f} s; {wall[integrator] * 1e3:.1f} ms wall, {cpu[integrator] * 1e3:.1f} ms CPU (best of "
+            f"{max(1, repeats)}): {rates[integrator][0]:.0f}x real time, "
+            f"{rates[integrator][1]:.0f}x per core by CPU time"
+        )
+    results = {integrator: (loops[integrator][0], loops[integrator][1], results[integrator]) for integrator in loops}
     ratio_wall = rates["rk4"][2] / rates["exponential"][2]
     ratio_cpu = rates["rk4"][3] / rates["exponential"][3]
     best = rates["exponential"][1]
@@ -159,7 +166,7 @@ def main() -> None:
     if arguments.smallest:
         speed(damper, 2.0, 1, 0.05)
         run_settings = evaluation_settings.EvaluationSettings(duration_s=5.0, lead_in_s=1.0, fade_in_s=1.0)
-        condition_list, strategies = (("lm", 80.0),), ("soft", "add")
+        condition_list, strategies = (("lm", 80.0),), ("add",)
     else:
         speed(damper, 20.0, arguments.repeats, 2.0)
         run_settings = evaluation_settings.EvaluationSettings()

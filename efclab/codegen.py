@@ -159,10 +159,18 @@ class Stepper:
         self.output_size = int(function.numel_out(1))
         self._accumulated: dict[int, casadi.Function] = {}
 
-    def run(self, x0: np.ndarray, inputs: np.ndarray, constants: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def run(
+        self,
+        x0: np.ndarray,
+        inputs: np.ndarray,
+        constants: np.ndarray,
+        states: np.ndarray | None = None,
+        outputs: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """States after each step (steps x state_size) and outputs of each step (steps x output_size).
 
-        ``inputs``: steps x input_size, one row per step; ``constants``: the q of every step.
+        ``inputs``: steps x input_size, one row per step; ``constants``: the q of every step. ``states`` and
+        ``outputs``, if given, are C-contiguous float arrays of those shapes that receive the results (no copy).
         """
         x0 = np.ascontiguousarray(x0, dtype=float)
         inputs = np.ascontiguousarray(inputs, dtype=float)
@@ -172,10 +180,17 @@ class Stepper:
             raise ValueError(f"stepper {self.name}: shapes {x0.shape}, {inputs.shape} do not fit the step function")
         if constants.shape != (self.constant_size,):
             raise ValueError(f"stepper {self.name}: {constants.shape[0]} constants, expected {self.constant_size}")
+        targets = []
+        for given, size in ((states, self.state_size), (outputs, self.output_size)):
+            if given is None:
+                given = np.empty((steps, size))
+            elif given.shape != (steps, size) or given.dtype != np.float64 or not given.flags.c_contiguous:
+                raise ValueError(f"stepper {self.name}: an output array must be C-contiguous float64 {(steps, size)}")
+            targets.append(given)
+        states, outputs = targets
         if self._run is None:
-            return self._run_on_virtual_machine(x0, inputs, constants)
-        states = np.empty((steps, self.state_size))
-        outputs = np.empty((steps, self.output_size))
+            states[...], outputs[...] = self._run_on_virtual_machine(x0, inputs, constants)
+            return states, outputs
         flag = self._run(
             x0.ctypes.data, inputs.ctypes.data, constants.ctypes.data, states.ctypes.data, outputs.ctypes.data, steps
         )
@@ -234,9 +249,9 @@ CASADI_SYMBOL_EXPORT int PLACEHOLDER_run(const casadi_real* x0, const casadi_rea
   const casadi_real* arg[ARGUMENTS];
   casadi_real* res[RESULTS];
   const casadi_real* transition = constants + STEP_CONSTANTS;
-  const casadi_real* input_gain = transition + LINEAR_SIZE * LINEAR_SIZE;
-  const casadi_real* coupling_gain = input_gain + LINEAR_SIZE * LINEAR_INPUTS;
-  casadi_real free_response[LINEAR_SIZE];
+  const casadi_real* input_gain = transition + FREE_SIZE * LINEAR_SIZE;
+  const casadi_real* coupling_gain = input_gain + FREE_SIZE * LINEAR_INPUTS;
+  casadi_real free_response[FREE_SIZE];
   casadi_real coupling[COUPLING_SIZE + 1];
   casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * (INTEGER_WORK + 1));
   casadi_real* w = (casadi_real*) malloc(sizeof(casadi_real) * (REAL_WORK + 1));
@@ -251,16 +266,16 @@ CASADI_SYMBOL_EXPORT int PLACEHOLDER_run(const casadi_real* x0, const casadi_rea
     const casadi_real* x = k == 0 ? x0 : states + (k - 1) * STATE_SIZE;
     const casadi_real* u = inputs + k * INPUT_SIZE;
     casadi_real* x_next = states + k * STATE_SIZE;
-    for (i = 0; i < LINEAR_SIZE; ++i) free_response[i] = 0.0;
+    for (i = 0; i < FREE_SIZE; ++i) free_response[i] = 0.0;
     for (j = 0; j < LINEAR_SIZE; ++j) {
       const casadi_real value = x[j];
-      const casadi_real* column = transition + j * LINEAR_SIZE;
-      for (i = 0; i < LINEAR_SIZE; ++i) free_response[i] += column[i] * value;
+      const casadi_real* column = transition + j * FREE_SIZE;
+      for (i = 0; i < FREE_SIZE; ++i) free_response[i] += column[i] * value;
     }
     for (j = 0; j < LINEAR_INPUTS; ++j) {
       const casadi_real value = u[j];
-      const casadi_real* column = input_gain + j * LINEAR_SIZE;
-      for (i = 0; i < LINEAR_SIZE; ++i) free_response[i] += column[i] * value;
+      const casadi_real* column = input_gain + j * FREE_SIZE;
+      for (i = 0; i < FREE_SIZE; ++i) free_response[i] += column[i] * value;
     }
     arg[0] = x;
     arg[1] = u;
@@ -289,19 +304,19 @@ CASADI_SYMBOL_EXPORT int PLACEHOLDER_run(const casadi_real* x0, const casadi_rea
 def linear_stepper_function(step: casadi.Function, linear_size: int, linear_inputs: int) -> casadi.Function:
     """The step ``(x, u, c) -> (x_next, y)`` of :func:`compile_linear_stepper` as one CasADi function.
 
-    ``c`` = (q, Phi, G, H), the matrices column-major: x_next = s + (H r, 0) with ``(s, y, r) = step(x, u, q, f)``
-    and the free response f = Phi x[:L] + G u[:W]. It is the virtual machine's form of the compiled loop and the
-    definition that loop is tested against.
+    ``c`` = (q, T, G, H), the matrices column-major: x_next = s + (H r, 0) with ``(s, y, r) = step(x, u, q, f)``
+    and the free response f = T x[:L] + G u[:W] (F rows, F >= L: rows past L are further linear outputs the step
+    reads). It is the virtual machine's form of the compiled loop and the definition that loop is tested against.
     """
     x = casadi.MX.sym("x", step.numel_in(0))
     u = casadi.MX.sym("u", step.numel_in(1))
-    q_size, coupling_size = step.numel_in(2), step.numel_out(2)
-    c = casadi.MX.sym("c", q_size + linear_size * (linear_size + linear_inputs + coupling_size))
+    q_size, free_size, coupling_size = step.numel_in(2), step.numel_in(3), step.numel_out(2)
+    c = casadi.MX.sym("c", q_size + free_size * (linear_size + linear_inputs) + linear_size * coupling_size)
     offset = q_size
     matrices = []
-    for columns in (linear_size, linear_inputs, coupling_size):
-        matrices.append(casadi.reshape(c[offset : offset + linear_size * columns], linear_size, columns))
-        offset += linear_size * columns
+    for rows, columns in ((free_size, linear_size), (free_size, linear_inputs), (linear_size, coupling_size)):
+        matrices.append(casadi.reshape(c[offset : offset + rows * columns], rows, columns))
+        offset += rows * columns
     transition, input_gain, coupling_gain = matrices
     free_response = casadi.mtimes(transition, x[:linear_size]) + casadi.mtimes(input_gain, u[:linear_inputs])
     x_next, y, coupling = step(x, u, c[:q_size], free_response)
@@ -314,10 +329,11 @@ def compile_linear_stepper(
 ) -> Stepper:
     """A compiled (cached) loop around a step that splits into a dense linear part and the rest.
 
-    ``step (x, u, q, f) -> (s, y, r)``: f is the free response Phi x[:L] + G u[:W] of the linear part (computed
-    in the loop's C), s the next state with its first L entries = f (the step passes them through), r the
-    coupling inputs of the step, added as H r. The loop runs :func:`linear_stepper_function`: its constants are
-    (q, Phi, G, H), the matrices column-major, numbers of the run, so the compiled code holds none of them.
+    ``step (x, u, q, f) -> (s, y, r)``: f is the free response T x[:L] + G u[:W] of the linear part (computed
+    in the loop's C; its first L rows the linear state after the step, any further rows linear outputs), s the
+    next state with its first L entries = f[:L] (the step passes them through), r the coupling inputs of the
+    step, added as H r. The loop runs :func:`linear_stepper_function`: its constants are (q, T, G, H), the
+    matrices column-major, numbers of the run, so the compiled code holds none of them.
     Without a working C compiler that function runs on CasADi's virtual machine (a warning says so).
     """
     settings = settings if settings is not None else CompilerSettings()
@@ -329,8 +345,8 @@ def compile_linear_stepper(
     for index in range(3):
         if not step.sparsity_out(index).is_dense() or step.size2_out(index) != 1:
             raise ValueError(f"compile_linear_stepper: output {index} of {step.name()} must be a dense column")
-    if step.numel_out(0) != step.numel_in(0) or step.numel_in(3) != linear_size:
-        raise ValueError("compile_linear_stepper: x_next must have the size of x, f the linear part's size")
+    if step.numel_out(0) != step.numel_in(0) or step.numel_in(3) < linear_size:
+        raise ValueError("compile_linear_stepper: x_next must have the size of x, f at least the linear part's")
     if not (0 < linear_size <= step.numel_in(0) and 0 <= linear_inputs <= step.numel_in(1)):
         raise ValueError("compile_linear_stepper: the linear part must fit in the state and the inputs")
     function = linear_stepper_function(step, linear_size, linear_inputs)
@@ -345,6 +361,7 @@ def compile_linear_stepper(
         "INPUT_SIZE": step.numel_in(1),
         "OUTPUT_SIZE": step.numel_out(1),
         "STEP_CONSTANTS": step.numel_in(2),
+        "FREE_SIZE": step.numel_in(3),
         "LINEAR_SIZE": linear_size,
         "LINEAR_INPUTS": linear_inputs,
         "COUPLING_SIZE": step.numel_out(2),

@@ -181,6 +181,7 @@ class ClosedLoop:
         self._step_functions: tuple[casadi.Function, casadi.Function] | None = None
         self._stepper: Stepper | None = None
         self._discretisation: VehicleDiscretisation | None = None
+        self._vehicle_values: np.ndarray | None = None
 
     # ----------------------------------------------------------------------------------------------- layout
     def _build_layout(self) -> None:
@@ -308,7 +309,7 @@ class ClosedLoop:
         steps = track.shape[0] - 1
         channels = len(MEASUREMENT_CHANNELS) * self.vehicle.damper_count
         if noise is None:
-            noise_matrix = np.zeros((steps, channels))
+            noise_matrix = 0.0
         else:
             noise = np.asarray(noise, dtype=float)
             expected = (steps, self.vehicle.damper_count, len(MEASUREMENT_CHANNELS))
@@ -317,7 +318,9 @@ class ClosedLoop:
             if not np.all(np.isfinite(noise)):
                 raise InputError("measurement noise contains NaN or infinite values")
             noise_matrix = noise.reshape(steps, channels)
-        return np.hstack([track[:-1], track[1:], noise_matrix])
+        rows = np.empty((steps, 2 * m + channels))
+        rows[:, :m], rows[:, m : 2 * m], rows[:, 2 * m :] = track[:-1], track[1:], noise_matrix
+        return rows
 
     # ------------------------------------------------------------------------------------- symbolic step
     def _vehicle_matrices(self) -> dict[str, casadi.DM]:
@@ -372,9 +375,12 @@ class ClosedLoop:
         return all(a.sparsity() == b.sparsity() for a, b in matrices)
 
     def vehicle_values(self) -> np.ndarray:
-        """The nonzeros of :meth:`_vehicle_matrices`, in order: the vehicle input of the compiled step."""
-        values = [np.asarray(matrix.nonzeros(), dtype=float) for matrix in self._vehicle_matrices().values()]
-        return np.concatenate(values) if values else np.zeros(0)
+        """The nonzeros of :meth:`_vehicle_matrices`, in order: the vehicle input of the compiled step (computed
+        once per loop: the vehicle does not change)."""
+        if self._vehicle_values is None:
+            values = [np.asarray(matrix.nonzeros(), dtype=float) for matrix in self._vehicle_matrices().values()]
+            self._vehicle_values = np.concatenate(values) if values else np.zeros(0)
+        return self._vehicle_values.copy()
 
     def step_functions(self) -> tuple[casadi.Function, casadi.Function]:
         """The control step as CasADi SX functions: ``step (z, u, q) -> (z_next, y)`` and ``constants (p, v) -> q``.
@@ -421,14 +427,19 @@ class ClosedLoop:
         if self.settings.integrator != "exponential":
             return q
         exact = self.discretisation()
-        matrices = (exact.transition, exact.track_gain, exact.force_gain)
+        matrices = (
+            np.vstack([exact.transition, exact.acceleration_transition]),
+            np.vstack([exact.track_gain, exact.acceleration_track_gain]),
+            exact.force_gain,
+        )
         return np.concatenate([q, *(matrix.ravel(order="F") for matrix in matrices)])
 
     def stepper(self) -> Stepper:
         """The compiled loop over the steps (cached on disk by its code, which holds no vehicle numbers).
 
         With the exponential integrator the loop's C computes the vehicle's free response f = Phi x + G (w(0),
-        w(h)) before the step and adds the dampers' forces H r after it (:func:`efclab.codegen.compile_linear_stepper`).
+        w(h)) and the accelerations without the damper forces before the step, and adds the dampers' forces H r
+        after it (:func:`efclab.codegen.compile_linear_stepper`).
         """
         if self._stepper is None:
             step = self.step_functions()[0]
@@ -488,7 +499,15 @@ class ClosedLoop:
 
         x = z[: self.continuous_size]
         previous = [z[piece.start] for piece in self.slices["previous"]]
-        _, acceleration, forces = dynamics(x, track_start, track_rate, previous)
+        exponential = self.settings.integrator == "exponential"
+        if exponential:
+            # The loop's C gives the vehicle after the step without the damper forces (2n) and the accelerations
+            # now without them (n): dense products that vectorise there.
+            free_response = casadi.SX.sym("f", 3 * n)
+            _, _, forces = dynamics(x, track_start, track_rate, previous)
+            acceleration = free_response[2 * n :] - casadi.mtimes(damper_gain, casadi.vertcat(*forces))
+        else:
+            _, acceleration, forces = dynamics(x, track_start, track_rate, previous)
         q, dq = x[:n], x[n : 2 * n]
 
         parameter_offset = 0
@@ -549,10 +568,9 @@ class ClosedLoop:
         outputs += [track_start[i] for i in range(m)]
 
         symbols = {"z": z, "u": u, "p": p, "v": v}
-        if self.settings.integrator == "exponential":
-            free_response = casadi.SX.sym("f", 2 * n)
+        if exponential:
             x, coupling = self._exponential_step(
-                x, free_response, acceleration, applied_commands, matrices["rate_coupling"], deflection_rows
+                x, free_response[: 2 * n], acceleration, applied_commands, matrices["rate_coupling"], deflection_rows
             )
             symbols.update(f=free_response, r=coupling)
         else:
@@ -588,13 +606,18 @@ class ClosedLoop:
         """The continuous state after one step of the exponential integrator, and the forces the vehicle gets.
 
         The vehicle's part is the free response f (computed in the loop's C) plus H r after the step, r the
-        dampers' forces at their substep points t_i = i h / N. The dampers' states are integrated by RK4 over the
-        N substeps on the deflection rate of their own damper, quadratic in time through its value and slope
-        (the deflection acceleration) at the step start and its predicted value at the end; the deflection is its
-        integral. The prediction: the end rate of the free response plus the effect of the forces, predicted
-        to first order from the force and its rate at the step start; each further
-        correction integrates the dampers again on the end rate their last forces give. So the damper's force
-        couples back within the step, and the dampers' states stay with the rate they were integrated on.
+        dampers' forces at the ends and middles of their substeps, t_p = p h / 2N (the force piecewise quadratic
+        through them; the state at a middle from the cubic Hermite interpolant of its substep, whose end slope is
+        the next substep's first RK4 stage).
+
+        The dampers' states are integrated by RK4 over the N substeps, each on the deflection rate of its own
+        damper, quadratic in time through its value and slope (the deflection acceleration) at the step start and
+        its predicted value at the end; the deflection is its integral. The prediction closes the loop within
+        the step: the end rate of the free response plus the effect of the forces, predicted to first order from
+        the force and its rate at the step start (predictor; measured: index errors 1e-5 of the RMS jerk, 1e-6
+        of the others, against 12-substep RK4). Each further correction (``corrections``) integrates the dampers
+        again on the end rate the last pass's forces give. The vehicle then takes the forces of the last pass,
+        so the damper states stay with the rate they were integrated on (a mismatch of O(h^3) at the step end).
         """
         vehicle = self.vehicle
         n, dt, substeps = vehicle.size, self.settings.control_step_s, self.settings.substeps
@@ -610,7 +633,7 @@ class ClosedLoop:
             force = damper.force(CASADI, state, deflection, rate, commands[j])
             force_rate = _damper_force_rate(damper)(state, deflection, rate, rate_of_rate, commands[j])
             starts.append((state, deflection, rate, rate_of_rate, force, force_rate))
-        points = [i * substep for i in range(substeps + 1)]
+        points = [p * substep / 2 for p in range(2 * substeps + 1)]
         forces = [force + force_rate * t for (*_, force, force_rate) in starts for t in points]
         end_rates = [casadi.mtimes(deflection_rows[j], free_response[n : 2 * n]) for j in range(len(self.dampers))]
         for _ in range(self.settings.corrections):
@@ -631,14 +654,19 @@ class ClosedLoop:
                     return damper.derivative(CASADI, s, *motion(t), command)
 
                 forces.append(force)
+                k1 = derivative(state, 0.0)
                 for index in range(substeps):
-                    t = points[index]
-                    k1 = derivative(state, t)
+                    t = index * substep
                     k2 = derivative(state + 0.5 * substep * k1, t + 0.5 * substep)
                     k3 = derivative(state + 0.5 * substep * k2, t + 0.5 * substep)
                     k4 = derivative(state + substep * k3, t + substep)
-                    state = state + (substep / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-                    forces.append(damper.force(CASADI, state, *motion(points[index + 1]), commands[j]))
+                    end = state + (substep / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                    end_rate = derivative(end, t + substep)  # the next substep's k1
+                    # The state at the middle from the cubic Hermite interpolant of the substep (O(h^4)).
+                    middle = 0.5 * (state + end) + (substep / 8.0) * (k1 - end_rate)
+                    forces.append(damper.force(CASADI, middle, *motion(t + 0.5 * substep), commands[j]))
+                    forces.append(damper.force(CASADI, end, *motion(t + substep), commands[j]))
+                    state, k1 = end, end_rate
                 ends.append(state)
         return casadi.vertcat(free_response, *ends), casadi.vertcat(*forces)
 
@@ -697,8 +725,8 @@ class CompiledSimulator:
         outputs = np.empty((steps, len(loop.output_names)))
         for first in range(0, steps, chunk):
             stop = min(first + chunk, steps)
-            states, outputs[first:stop] = self.stepper.run(all_states[first], inputs[first:stop], constants)
-            all_states[first + 1 : stop + 1] = states
+            states = all_states[first + 1 : stop + 1]
+            self.stepper.run(all_states[first], inputs[first:stop], constants, states, outputs[first:stop])
             _check_divergence(loop, states, first, loop.settings.control_step_s)
         return _result(loop, all_states[:steps], outputs, all_states[steps].copy(), parameter_vector, "compiled")
 
@@ -736,8 +764,9 @@ class CompiledSimulator:
 def _check_divergence(loop: ClosedLoop, block: np.ndarray, first_step: int, dt: float) -> None:
     """Raise if any state of ``block`` (the states after steps first_step, first_step + 1, ...) is implausible."""
     vehicle_size = 2 * loop.vehicle.size
-    with np.errstate(invalid="ignore"):
-        plausible = np.isfinite(block).all() and np.abs(block[:, :vehicle_size]).max() <= loop.settings.state_limit
+    with np.errstate(invalid="ignore", over="ignore"):
+        # One pass each: a sum is finite iff every entry is (or it overflowed: then the exact check below runs).
+        plausible = np.isfinite(block.sum()) and np.abs(block[:, :vehicle_size]).max() <= loop.settings.state_limit
     if plausible:
         return
     bad = ~np.all(np.isfinite(block), axis=1) | (

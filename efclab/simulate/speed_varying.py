@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -13,12 +15,18 @@ from efclab.control.base import Strategy
 from efclab.control.sensing import SensingChain
 from efclab.control.strategies import NoControl
 from efclab.control.variable_delay import VariableDelaySensing
-from efclab.errors import InputError
+from efclab.errors import InputError, SimulationDivergedError
 from efclab.models.damper.base import DamperModel
 from efclab.models.track import SpeedProfile, TrackIrregularity, track_input_series
 from efclab.models.vehicle.full_vehicle import FullVehicle
 from efclab.models.vehicle.speed_varying import speed_varying_vehicle
-from efclab.simulate.conditions import condition_vehicle, seed_generators, stable_substeps, wheelset_distances_m
+from efclab.simulate.conditions import (
+    SUBSTEP_DEFLECTION_RATE_M_PER_S,
+    condition_vehicle,
+    seed_generators,
+    stable_substeps,
+    wheelset_distances_m,
+)
 from efclab.simulate.damper_choice import damper_key
 from efclab.simulate.evaluation_settings import EvaluationSettings, check_strategy
 from efclab.simulate.loop_cache import strategy_for
@@ -32,6 +40,9 @@ class _SpeedVaryingLoop:
     simulator: Any
     vehicle: FullVehicle
     creep_slices: list[Any]
+    # (profile, strategy name, damper, minimum speed in km/h, delay-line length): what the step rule and a rerun
+    # with more substeps need (simulate_speed_profile)
+    rule: tuple[str, str, DamperModel, float, int | None] | None = None
 
 
 _SPEED_VARYING_CACHE: dict[tuple, _SpeedVaryingLoop] = {}
@@ -48,14 +59,22 @@ def speed_varying_loop(
     """The compiled closed loop for speed-varying runs on a profile (cached per process).
 
     ``minimum_speed_km_per_h``: the lowest speed the runs reach; the creep damping stiffens the equations as the
-    speed falls (fastest eigenvalue about 1.8e4/v 1/s), so the RK4 substeps follow from it
-    (:func:`efclab.simulate.conditions.stable_substeps`; 4 at 10 km/h). ``maximum_delay_steps``: None for no delay
-    line, else the length of the :class:`VariableDelaySensing` line.
+    speed falls (fastest eigenvalue about 1.8e4/v 1/s), so the RK4 substeps follow from it and from the damper at
+    the evaluation's deflection rate (:func:`efclab.simulate.conditions.stable_substeps`; 4 at 10 km/h);
+    :func:`simulate_speed_profile` checks each run against its peak deflection rate and reruns it with more
+    substeps if needed. ``maximum_delay_steps``: None for no delay line, else the length of the
+    :class:`VariableDelaySensing` line.
+
+    The integrator is RK4 whatever ``settings.integrator`` says: here the creep damping, the stiff part that the
+    exponential integrator takes exactly, varies with the speed and sits among the "dampers" (explicitly coupled
+    there, it would be unstable at low speed).
     """
     from efclab.simulate.closed_loop import ClosedLoop, CompiledSimulator, SimulationSettings
 
     check_strategy(strategy_name)
-    substeps = settings.substeps or stable_substeps(profile, minimum_speed_km_per_h, damper, settings.control_step_s)
+    substeps = settings.substeps or stable_substeps(
+        profile, minimum_speed_km_per_h, damper, settings.control_step_s, SUBSTEP_DEFLECTION_RATE_M_PER_S
+    )
     key = (profile, strategy_name, damper_key(damper), settings.structure_key(), maximum_delay_steps, substeps)
     cached = _SPEED_VARYING_CACHE.get(key)
     if cached is not None:
@@ -75,7 +94,8 @@ def speed_varying_loop(
         sensing + [None] * len(creep),
         SimulationSettings(control_step_s=settings.control_step_s, substeps=substeps),
     )
-    entry = _SpeedVaryingLoop(loop, CompiledSimulator(loop), vehicle, loop.slices["damper"][count:])
+    rule = (profile, strategy_name, damper, float(minimum_speed_km_per_h), maximum_delay_steps)
+    entry = _SpeedVaryingLoop(loop, CompiledSimulator(loop), vehicle, loop.slices["damper"][count:], rule)
     if len(_SPEED_VARYING_CACHE) >= 16:
         _SPEED_VARYING_CACHE.pop(next(iter(_SPEED_VARYING_CACHE)))
     _SPEED_VARYING_CACHE[key] = entry
@@ -124,7 +144,59 @@ def simulate_speed_profile(
     The creep elements' acceleration is set at the start of each piece from the profile, so the profile must be
     linear in time within each piece: ``breaks_s`` lists the times where its slope changes. ``delay_steps`` sets
     the tap of a :class:`VariableDelaySensing` line.
+
+    The step rule is checked afterwards, as an evaluation's (``full_vehicle_runs``): a run whose peak deflection
+    rate needs more RK4 substeps than the loop has (x1.25 margin), or that diverged, is rerun with the substeps it
+    needs (a diverged run: those of the damper's design velocity, at least twice as many); a run that still
+    diverges raises :class:`SimulationDivergedError`. Not with ``settings.substeps`` fixed.
     """
+    arguments = (irregularity, speed_profile, duration_s, outputs, settings, breaks_s, parameters, seed, piece_s)
+    checked = entry.rule is not None and not settings.substeps
+    try:
+        values, peak = _run_pieces(entry, *arguments, delay_steps)
+    except SimulationDivergedError:
+        if not checked:
+            raise
+        values, peak = None, math.inf
+    if not checked:
+        return values
+    profile, strategy_name, damper, minimum_speed, maximum_delay_steps = entry.rule
+    substeps, dt = entry.loop.settings.substeps, settings.control_step_s
+    if values is None:
+        needed = max(2 * substeps, stable_substeps(profile, minimum_speed, damper, dt))
+        reason = "the run diverged"
+    else:
+        needed = stable_substeps(profile, minimum_speed, damper, dt, 1.25 * peak)
+        if needed <= substeps:
+            return values
+        reason = f"its peak deflection rate {peak:.3f} m/s exceeds what {substeps} substeps keep stable"
+    logger.info("%s speed profile on %s: %s; rerun with %d substeps", strategy_name, profile, reason, needed)
+    finer = speed_varying_loop(
+        profile,
+        strategy_name,
+        damper,
+        dataclasses.replace(settings, substeps=needed),
+        minimum_speed,
+        maximum_delay_steps,
+    )
+    return _run_pieces(finer, *arguments, delay_steps)[0]
+
+
+def _run_pieces(
+    entry: _SpeedVaryingLoop,
+    irregularity: TrackIrregularity,
+    speed_profile: SpeedProfile,
+    duration_s: float,
+    outputs: Sequence[str],
+    settings: EvaluationSettings,
+    breaks_s: Sequence[float],
+    parameters: Mapping[str, float] | None,
+    seed: int,
+    piece_s: float,
+    delay_steps: int,
+) -> tuple[dict[str, np.ndarray], float]:
+    """The pieces of :func:`simulate_speed_profile`: the kept outputs and the peak |deflection rate| of the
+    controllable dampers, m/s."""
     dt = settings.control_step_s
     total_steps = round(duration_s / dt)
     if total_steps < 1:
@@ -149,6 +221,8 @@ def simulate_speed_profile(
     creep_count = len(entry.creep_slices)
     kept: dict[str, list[np.ndarray]] = {name: [] for name in outputs}
     state = set_delay(entry, entry.loop.initial_state(), delay_steps)
+    rates = [f"damper_{j + 1}_deflection_rate_m_per_s" for j in range(count)]
+    peak = 0.0
     for first, last in zip(cuts[:-1], cuts[1:], strict=True):
         t0, t1 = first * dt, last * dt
         speed = float(speed_profile.speed_m_per_s(np.array([t0]))[0])
@@ -165,8 +239,9 @@ def simulate_speed_profile(
         )
         for name in outputs:
             kept[name].append(result[name])
+        peak = max([peak, *(float(np.max(np.abs(result[name]))) for name in rates)])
         state = result.final_state
     values = {name: np.concatenate(parts) for name, parts in kept.items()}
     values["time_s"] = time_s[:-1]
     values["speed_m_per_s"] = speed_profile.speed_m_per_s(time_s[:-1])
-    return values
+    return values, peak

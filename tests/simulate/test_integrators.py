@@ -12,7 +12,7 @@ from efclab.errors import SimulationDivergedError
 from efclab.models.damper.ideal_damper import IdealDamper
 from efclab.models.vehicle.half_vehicle import half_vehicle
 from efclab.simulate import ClosedLoop, CompiledSimulator, SimulationSettings, control_grid, delayed_track_inputs
-from efclab.simulate.exponential import discretise, first_order_hold, state_space
+from efclab.simulate.exponential import discretise, first_order_hold, quadratic_hold, state_space
 from efclab.simulate.inputs import sinusoidal_input
 
 DAMPER = IdealDamper.from_file()
@@ -49,21 +49,36 @@ def test_first_order_hold_is_exact_for_a_linear_input():
     np.testing.assert_allclose(transition @ x0 + start @ u0 + end @ u1, expected, rtol=0, atol=1e-11)
 
 
+def test_quadratic_hold_is_exact_for_a_quadratic_input():
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(4, 4)) - 2 * np.eye(4)
+    b = rng.normal(size=(4, 1))
+    x0, values = rng.normal(size=4), rng.normal(size=3)  # u at 0, h/2, h
+    h = 0.1
+    transition, start, middle, end = quadratic_hold(a, b, h)
+    coefficients = np.polyfit([0.0, h / 2, h], values, 2)
+    expected = _solve(a, b, x0, lambda t: [np.polyval(coefficients, t)], h)
+    got = transition @ x0 + start[:, 0] * values[0] + middle[:, 0] * values[1] + end[:, 0] * values[2]
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-11)
+
+
 def test_vehicle_discretisation_against_the_adaptive_solution():
     """The half vehicle over one step: track linear (its rate the constant slope), each damper force piecewise
-    linear through its values at the substep points, against the adaptive solution of the same ODE."""
+    quadratic through its values at the ends and middles of the substeps, against the adaptive solution."""
     a, track_stiffness, track_damping, force_input = state_space(VEHICLE)
     h, substeps = 1e-3, 3
     exact = discretise(VEHICLE, h, substeps)
     rng = np.random.default_rng(7)
     x0 = rng.normal(size=a.shape[0]) * 1e-3
     w0, w1 = rng.normal(size=2) * 1e-3, rng.normal(size=2) * 1e-3
-    points = rng.normal(size=substeps + 1) * 1e3  # N at t = 0, h/3, 2h/3, h
+    points = rng.normal(size=2 * substeps + 1) * 1e3  # N at t = 0, h/6, 2h/6, ..., h
+    times = np.linspace(0.0, h, 2 * substeps + 1)
 
     def inputs(t):
         w = w0 + (w1 - w0) * t / h
-        force = np.interp(t, np.linspace(0.0, h, substeps + 1), points)
-        return np.concatenate([w, (w1 - w0) / h, [force]])
+        k = min(int(t / (h / substeps)), substeps - 1)
+        coefficients = np.polyfit(times[2 * k : 2 * k + 3], points[2 * k : 2 * k + 3], 2)
+        return np.concatenate([w, (w1 - w0) / h, [np.polyval(coefficients, t)]])
 
     b = np.hstack([track_stiffness, track_damping, force_input])
     expected = _solve(a, b, x0, inputs, h)
