@@ -40,9 +40,15 @@ def built(tmp_path_factory):
 
     folder = tmp_path_factory.mktemp("fmu")
     paths = {}
+    from test_export_config import hand_built_mr_damper  # tests/export is on the path (rootdir imports)
+
+    from efclab.export.config import MRInverseCommand
+
+    mr_command = MRInverseCommand.of(hand_built_mr_damper())  # the inverse table inside the FMU
     for name, config in (
         ("efc", controller_config_for(1.1e5, 0.2, 20.0)),
         ("sh", config_for_strategy(make_strategy("sh"))),
+        ("efc_mr", controller_config_for(0.9e5, 0.3, 25.0, damper_command=mr_command)),
     ):
         config_path = folder / f"{name}.toml"
         config.write(config_path)
@@ -70,7 +76,7 @@ def assert_close(actual, expected, tolerance=1e-12):
     assert np.all(np.max(np.abs(actual - expected), axis=0) <= tolerance * scale)
 
 
-@pytest.mark.parametrize("name", ["efc", "sh"])
+@pytest.mark.parametrize("name", ["efc", "sh", "efc_mr"])
 def test_fmu_validates_and_simulates_as_the_python_controller(built, name):
     config_path, fmu_path = built[name]
     assert validate_fmu(str(fmu_path)) == []
@@ -250,3 +256,22 @@ def test_the_guid_follows_the_generated_code(built, tmp_path):
     controller_config_for(1.1e5, 0.3, 20.0).write(other)
     changed = build_fmu(other, tmp_path / "other.fmu")
     assert fmpy.read_model_description(str(changed)).guid != fmpy.read_model_description(str(again)).guid
+
+
+def test_export_verb_writes_a_strategy_config_and_its_fmu_and_refuses_a_bad_target(tmp_path, capsys):
+    import json
+
+    from efclab.cli import main
+
+    config, fmu = tmp_path / "pdd.toml", tmp_path / "pdd.fmu"
+    assert main(["export", "--strategy", "pdd", "--write-config", str(config), "--fmu", str(fmu), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["files"] == [str(config), str(fmu)]
+    assert validate_fmu(str(fmu)) == []
+    names = [variable.name for variable in fmpy.read_model_description(str(fmu)).modelVariables]
+    assert names[4:6] == ["current", "desired_force"] and "secondary_stiffness_N_per_m" in names
+    for bad in (tmp_path / "missing" / "x.fmu", tmp_path / "x.zip"):
+        assert main(["export", str(config), "--fmu", str(bad)]) == 2
+        assert "--fmu" in capsys.readouterr().err
+    written = sorted(path.name for path in tmp_path.iterdir())
+    assert {"pdd.fmu", "pdd.toml"} <= set(written) and not any(name.startswith(".") for name in written)
+    assert not (tmp_path / "x.zip").exists() and not (tmp_path / "missing").exists()
