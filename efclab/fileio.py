@@ -73,6 +73,25 @@ def write_json_atomic(destination: str | os.PathLike[str], payload: Any) -> None
     write_text_atomic(destination, json.dumps(payload, indent=2, sort_keys=False) + "\n")
 
 
+def parse_number(text: Any, where: Any, row: int, column: str, allow_empty: bool = False) -> float:
+    """A number of a table cell, or InputError naming the file, the row (as a spreadsheet counts: header = 1) and
+    the column: ``"FILE: row 5, column force_N: 'abc' is not a number"``, ``"...: nan is not a finite number"``.
+
+    The one number parser of efclab's readers (measurements, source files, track CSVs, results folders).
+    ``allow_empty``: an empty cell (or "nan") is NaN ("not applicable", docs/results.md) instead of an error.
+    """
+    raw = str(text).strip()
+    if allow_empty and raw.lower() in ("", "nan"):
+        return math.nan
+    try:
+        value = float(raw)
+    except ValueError:
+        raise InputError(f"{where}: row {row}, column {column}: {raw!r} is not a number") from None
+    if not math.isfinite(value):
+        raise InputError(f"{where}: row {row}, column {column}: {raw} is not a finite number")
+    return value
+
+
 # The one float format of every CSV efclab writes: ten significant digits (1e-10 relative, far below any
 # measurement or index tolerance), an empty cell for NaN ("not applicable", docs/results.md).
 CSV_FLOAT_FORMAT = "%.10g"

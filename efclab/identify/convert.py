@@ -8,7 +8,6 @@ time (s), piston displacement (mm), piston velocity (mm/s), damper force (N).
 
 from __future__ import annotations
 
-import math
 import os
 import re
 import tempfile
@@ -18,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from efclab.errors import InputError
+from efclab.fileio import parse_number
 from efclab.identify.measurements import (
     CURRENT,
     DISPLACEMENT,
@@ -95,12 +95,7 @@ def read_source_text(path: str | os.PathLike[str]) -> tuple[DamperTest, SourceTe
             raise InputError(f"{path}: row {index}: expected 4 values, found {len(fields)}")
         row = []
         for column, text in zip(SOURCE_COLUMNS, fields, strict=True):
-            try:
-                value = float(text)
-            except ValueError:
-                raise InputError(f"{path}: row {index}, column {column}: {text!r} is not a number") from None
-            if not math.isfinite(value):
-                raise InputError(f"{path}: row {index}, column {column}: {text} is not a finite number")
+            value = parse_number(text, path, index, column)
             row.append(value)
         rows.append(row)
         row_numbers.append(index)

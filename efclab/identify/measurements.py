@@ -16,7 +16,6 @@ Every problem is reported as an :class:`~efclab.errors.InputError` with one line
 from __future__ import annotations
 
 import csv
-import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -25,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from efclab.errors import InputError
-from efclab.fileio import atomic_path, read_text_file
+from efclab.fileio import atomic_path, parse_number, read_text_file
 
 TIME = "time_s"
 DISPLACEMENT = "displacement_m"
@@ -113,13 +112,7 @@ class DamperTest:
 
 
 def _number(text: str, path: Path, row: int, column: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise InputError(f"{path}: row {row}, column {column}: {text.strip()!r} is not a number") from None
-    if not math.isfinite(value):
-        raise InputError(f"{path}: row {row}, column {column}: {text.strip()} is not a finite number")
-    return value
+    return parse_number(text, path, row, column)
 
 
 def read_test_csv(path: str | os.PathLike[str]) -> DamperTest:

@@ -50,6 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from efclab.errors import InputError
+from efclab.fileio import parse_number
 
 GERMAN_LEVELS = ("low", "high")
 FRA_CLASSES = (1, 2, 3, 4, 5, 6)
@@ -416,12 +417,7 @@ def read_irregularity_csv(path: str | Path) -> SampledIrregularity:
             name = header[column]
             if column >= len(row):
                 raise InputError(f"{path}: row {row_number}, column {name}: value missing")
-            try:
-                value = float(row[column])
-            except ValueError:
-                raise InputError(f"{path}: row {row_number}, column {name}: not a number ({row[column]!r})") from None
-            if not math.isfinite(value):
-                raise InputError(f"{path}: row {row_number}, column {name}: not finite ({row[column]!r})")
+            value = parse_number(row[column], path, row_number, name)
             value *= scale
             if quantity != "distance" and abs(value) > _PLAUSIBLE_IRREGULARITY_M:
                 raise InputError(

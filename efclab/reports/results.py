@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from efclab.errors import InputError
-from efclab.fileio import read_text_file
+from efclab.fileio import parse_number, read_text_file
 from efclab.layout import (  # noqa: F401 - the layout's names, re-exported for the section loaders
     COMPARE_DELAY,
     COMPARE_INDICES,
@@ -133,19 +133,9 @@ def read_csv(
             continue
         values = []
         for index, raw in enumerate(frame[column]):
-            raw = str(raw).strip()
-            if raw == "" or raw.lower() == "nan":
-                if allow_empty:
-                    values.append(math.nan)
-                    continue
+            if not allow_empty and str(raw).strip().lower() in ("", "nan"):
                 raise InputError(f"{path}: row {index + 2}, column '{column}': empty or NaN")
-            try:
-                value = float(raw)
-            except ValueError:
-                raise InputError(f"{path}: row {index + 2}, column '{column}': '{raw}' is not a number") from None
-            if not math.isfinite(value):
-                raise InputError(f"{path}: row {index + 2}, column '{column}': '{raw}' is not finite")
-            values.append(value)
+            values.append(parse_number(raw, path, index + 2, f"'{column}'", allow_empty=allow_empty))
         frame[column] = values
     return frame
 

@@ -165,7 +165,7 @@ def test_measured_csv_in_millimetres(tmp_path):
         ("distance_m,alignment_mm\n0,1\n", r"row 1: column cross_level_m or cross_level_mm missing"),
         (
             "distance_m,alignment_m,cross_level_m\n0,0,0\n1,nan,0\n2,0,0\n3,0,0\n",
-            r"row 3, column alignment_m: not finite",
+            r"row 3, column alignment_m: nan is not a finite number",
         ),
         (
             "distance_m,alignment_m,cross_level_m\n0,0,0\n1,0,0\n1,0,0\n3,0,0\n",
@@ -173,7 +173,7 @@ def test_measured_csv_in_millimetres(tmp_path):
         ),
         (
             "distance_m,alignment_m,cross_level_m\n0,0,0\n1,0,x\n2,0,0\n3,0,0\n",
-            r"row 3, column cross_level_m: not a num",
+            r"row 3, column cross_level_m: 'x' is not a number",
         ),
         (
             "distance_m,alignment_m,cross_level_m\n0,0,0\n1,2.5,0\n2,0,0\n3,0,0\n",
