@@ -176,3 +176,36 @@ def test_the_report_page_is_drawn_from_a_report(tmp_path):
     page = write_rig_page(report, tmp_path / "rig.png")
     assert page.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [path.name for path in tmp_path.iterdir()] == ["rig.png"]  # nothing half-written beside it
+
+
+@needs_gcc
+def test_the_controller_process_ignores_bad_measurements_and_answers_a_resent_step_from_its_cache(configs):
+    from efclab.export.closed_loop import compile_c_library
+
+    library = compile_c_library(configs["sh"])
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as plant:
+        plant.bind(("127.0.0.1", 0))
+        plant.settimeout(60)
+        port = free_port()
+        command = [sys.executable, "-m", "efclab.rig.controller", "--controller", str(configs["sh"])]
+        command += ["--library", str(library), "--port", str(port), "--reply-port", str(plant.getsockname()[1])]
+        controller = subprocess.Popen([*command, "--dampers", "1", "--idle-timeout", "30"])
+        try:
+            assert datagram.decode(plant.recvfrom(1024)[0]).kind == datagram.HELLO
+            address = ("127.0.0.1", port)
+            moving = [0.2, 0.02, 0.003, 0.01]  # v_c * v_cf > 0: skyhook asks for the hard end, 1 A
+            plant.sendto(b"junk", address)
+            plant.sendto(datagram.encode(datagram.MEASUREMENT, 0, 0.0, moving)[:20], address)
+            plant.sendto(datagram.encode(datagram.MEASUREMENT, 0, 0.0, moving[:3]), address)  # wrong count
+            plant.sendto(datagram.encode(datagram.MEASUREMENT, 0, 0.0, moving), address)
+            first = plant.recvfrom(1024)[0]
+            reply = datagram.decode(first)
+            assert (reply.kind, reply.sequence, reply.values) == (datagram.COMMAND, 0, (1.0,))
+            plant.sendto(datagram.encode(datagram.MEASUREMENT, 0, 0.0, moving), address)  # resent
+            assert plant.recvfrom(1024)[0] == first
+            plant.sendto(datagram.encode(datagram.MEASUREMENT, 1, 1e-3, [math.nan] * 4), address)
+            held = datagram.decode(plant.recvfrom(1024)[0])
+            assert (held.sequence, held.values) == (1, (1.0,))  # NaN in: the previous command held
+        finally:
+            controller.terminate()
+            controller.wait(timeout=10)
