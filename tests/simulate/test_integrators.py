@@ -10,8 +10,20 @@ from efclab.codegen import CompilerSettings
 from efclab.control.strategies import make_strategy
 from efclab.errors import SimulationDivergedError
 from efclab.models.damper.ideal_damper import IdealDamper
+from efclab.models.track import FadedIrregularity, HeldRamp
 from efclab.models.vehicle.half_vehicle import half_vehicle
-from efclab.simulate import ClosedLoop, CompiledSimulator, SimulationSettings, control_grid, delayed_track_inputs
+from efclab.simulate import (
+    ClosedLoop,
+    CompiledSimulator,
+    SimulationSettings,
+    conditions,
+    control_grid,
+    delayed_track_inputs,
+    evaluation_settings,
+    full_vehicle_runs,
+    loop_cache,
+    speed_varying,
+)
 from efclab.simulate.exponential import discretise, first_order_hold, quadratic_hold, state_space
 from efclab.simulate.inputs import sinusoidal_input
 
@@ -192,3 +204,65 @@ def test_too_few_damper_substeps_diverge_and_say_so():
     enough = SimulationSettings(integrator="exponential", substeps=int(np.ceil(rate * 1e-3 / 2.5)))
     result = CompiledSimulator(ClosedLoop(VEHICLE, [stiff], [make_strategy("soft")], settings=enough)).simulate(track)
     assert np.all(np.isfinite(result.states))
+
+
+def _mr_damper():
+    from efclab.models.damper.mr_damper import default_damper_file, load_damper_file
+
+    return load_damper_file(default_damper_file())
+
+
+def test_full_vehicle_with_the_mr_damper_agrees_with_rk4():
+    """21-DOF vehicle, identified MR damper (Bouc-Wen z, lag, inverse model), EFC on both bogies, 30 Hz sensing:
+    the exponential loop (2 damper substeps) against the evaluation's RK4 loop (2 substeps, within 2e-5 of 12;
+    the library the evaluations compile anyway) over 1.5 s of the random track."""
+    settings = evaluation_settings.EvaluationSettings(duration_s=5.0, lead_in_s=0.0, fade_in_s=0.0)
+    damper = _mr_damper()
+    results = []
+    for integrator, substeps in (("rk4", 2), ("exponential", 2)):
+        run_settings = dataclasses.replace(settings, integrator=integrator, substeps=substeps)
+        compiled = loop_cache.compiled_condition("lm", 80.0, "efc", damper, run_settings)
+        track = conditions.condition_track_inputs(compiled.vehicle, 0, run_settings).values[:1501]
+        results.append(compiled.simulator.simulate(track))
+    fine, exponential = results
+    for name in (evaluation_settings.FRONT_FLOOR_ACCELERATION, "damper_1_force_N", "damper_2_deflection_m"):
+        assert np.max(np.abs(exponential[name] - fine[name])) < 1e-4 * np.max(np.abs(fine[name])), name
+
+
+def test_an_exponential_evaluation_faster_than_its_substeps_is_rerun(monkeypatch):
+    """The evaluation's check of each run against its peak deflection rate holds for the exponential loop, whose
+    rule counts the damper only: substeps chosen for 0.01 m/s are too few for a PDD run near 0.1 m/s."""
+    damper = _mr_damper()
+    settings = evaluation_settings.EvaluationSettings(
+        duration_s=5.0, lead_in_s=1.0, fade_in_s=0.5, integrator="exponential"
+    )
+    monkeypatch.setattr(loop_cache, "SUBSTEP_DEFLECTION_RATE_M_PER_S", 0.01)
+    run = full_vehicle_runs.run_evaluation("lm", 100.0, "pdd", seed=1, damper=damper, settings=settings)
+    peak = conditions.peak_deflection_rate_m_per_s(run.result)
+    needed = conditions.stable_substeps("lm", 100.0, damper, 1e-3, 1.25 * peak, "exponential")
+    assert conditions.stable_substeps("lm", 100.0, damper, 1e-3, 0.01, "exponential") == 1 < needed
+    assert run.result.metadata["substeps"] == needed and run.result.metadata["integrator"] == "exponential"
+
+
+def test_a_speed_profile_run_is_rerun_when_its_peak_needs_more_substeps(monkeypatch):
+    """The speed-varying loops check each run against its peak deflection rate: a rule that asks for two
+    substeps at the run's peak makes the one-substep run be repeated, and the result is the two-substep run's."""
+    choices = []
+
+    def rule(profile, speed_km_per_h, damper, step_s, deflection_rate_m_per_s=None, integrator="rk4"):
+        choices.append(deflection_rate_m_per_s)
+        return 1 if len(choices) == 1 else 2
+
+    monkeypatch.setattr(speed_varying, "stable_substeps", rule)
+    settings = evaluation_settings.EvaluationSettings()
+    speed = 80.0 / 3.6
+    irregularity = FadedIrregularity(conditions.random_track(settings.track_settings, 3, 80.0), 0.0, speed * 0.5)
+    profile = HeldRamp(speed, speed, 0.5, 0.5)
+    entry = speed_varying.speed_varying_loop("lm", "soft", DAMPER, settings, 80.0)
+    assert entry.loop.settings.substeps == 1
+    names = (evaluation_settings.FRONT_FLOOR_ACCELERATION,)
+    checked = speed_varying.simulate_speed_profile(entry, irregularity, profile, 1.0, names, settings)
+    assert choices[1] > 0  # the second call asked for the run's own peak
+    fixed = speed_varying.speed_varying_loop("lm", "soft", DAMPER, dataclasses.replace(settings, substeps=2), 80.0)
+    direct = speed_varying.simulate_speed_profile(fixed, irregularity, profile, 1.0, names, settings)
+    np.testing.assert_array_equal(checked[names[0]], direct[names[0]])
