@@ -329,6 +329,10 @@ def test_unwritable_outputs_are_refused_before_any_work(read_only_folder):
         ["export", "--strategy", "soft", "--write-config", "read_only/soft.toml"],
         ["convert", "x.txt", "--out", "read_only"],
         ["calibrate-track", "--out", "read_only/t.toml"],
+        ["sweep", "--out", "read_only/s.csv"],
+        ["linear-response", "--out", "x.csv", "--plot", "read_only/x.png"],
+        ["report", "--from", "results", "--out", "read_only/r.pdf"],
+        ["run", "--quick", "--out", "read_only"],
     ]
     started = time.monotonic()
     for argv, result in zip(cases, run_cases(read_only_folder.parent, cases), strict=True):
