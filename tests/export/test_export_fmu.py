@@ -176,6 +176,15 @@ def test_out_of_order_calls_and_wrong_steps_are_refused_and_the_instance_goes_on
         fmu.doStep(3e-3, 1e-3)
         assert fmu.getRealStatus(2) == pytest.approx(4e-3)  # fmi2LastSuccessfulTime
         fmu.terminate()
+        fmu.reset()  # back to instantiated, defaults restored
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setReal([references["fractional_order"]], [1.5])  # outside (-1, 1): refused when initialisation ends
+        with pytest.raises(FMICallException):
+            fmu.exitInitializationMode()
+        fmu.setReal([references["fractional_order"]], [0.3])
+        fmu.exitInitializationMode()
+        fmu.doStep(0.0, 1e-3)
     finally:
         fmu.freeInstance()
 
