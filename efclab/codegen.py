@@ -12,6 +12,8 @@ same numbers) and a warning says so.
 ``(x, u, q) -> (x_next, y)``: the state is chained from step to step, the inputs are one
 row per step and ``q`` (constants of a run) is passed once — no per-step copies of the constants, one call for
 a whole chunk of steps, the GIL released during it (ctypes), so threads run simulations in parallel.
+:func:`compile_linear_stepper` is the same loop for a step whose dense linear part (the exponential integrator's
+vehicle) is done by plain C loops around the step function, its matrices numbers passed with the constants.
 """
 
 from __future__ import annotations
@@ -206,6 +208,17 @@ class Stepper:
         return np.array(states).T, np.array(outputs).T
 
 
+def _require_dense_columns(function: casadi.Function, caller: str) -> None:
+    """ValueError unless every input and output of ``function`` is a dense column (the loops' memory layout)."""
+    for kind, count, sparsity, columns in (
+        ("input", function.n_in(), function.sparsity_in, function.size2_in),
+        ("output", function.n_out(), function.sparsity_out, function.size2_out),
+    ):
+        for index in range(count):
+            if not sparsity(index).is_dense() or columns(index) != 1:
+                raise ValueError(f"{caller}: {kind} {index} of {function.name()} must be a dense column")
+
+
 def compile_stepper(function: casadi.Function, settings: CompilerSettings | None = None) -> Stepper:
     """A compiled (cached) loop in C around ``function`` ``(x, u, q) -> (x_next, y)``, all dense vectors.
 
@@ -214,12 +227,7 @@ def compile_stepper(function: casadi.Function, settings: CompilerSettings | None
     settings = settings if settings is not None else CompilerSettings()
     if function.n_in() != 3 or function.n_out() != 2:
         raise ValueError("compile_stepper needs a function (x, u, q) -> (x_next, y)")
-    for index in range(3):
-        if not function.sparsity_in(index).is_dense() or function.size2_in(index) != 1:
-            raise ValueError(f"compile_stepper: input {index} of {function.name()} must be a dense column")
-    for index in range(2):
-        if not function.sparsity_out(index).is_dense() or function.size2_out(index) != 1:
-            raise ValueError(f"compile_stepper: output {index} of {function.name()} must be a dense column")
+    _require_dense_columns(function, "compile_stepper")
     if function.numel_out(0) != function.numel_in(0):
         raise ValueError("compile_stepper: x_next must have the size of x")
     if not settings.enabled:
@@ -339,12 +347,7 @@ def compile_linear_stepper(
     settings = settings if settings is not None else CompilerSettings()
     if step.n_in() != 4 or step.n_out() != 3:
         raise ValueError("compile_linear_stepper needs a function (x, u, q, f) -> (x_next, y, r)")
-    for index in range(4):
-        if not step.sparsity_in(index).is_dense() or step.size2_in(index) != 1:
-            raise ValueError(f"compile_linear_stepper: input {index} of {step.name()} must be a dense column")
-    for index in range(3):
-        if not step.sparsity_out(index).is_dense() or step.size2_out(index) != 1:
-            raise ValueError(f"compile_linear_stepper: output {index} of {step.name()} must be a dense column")
+    _require_dense_columns(step, "compile_linear_stepper")
     if step.numel_out(0) != step.numel_in(0) or step.numel_in(3) < linear_size:
         raise ValueError("compile_linear_stepper: x_next must have the size of x, f at least the linear part's")
     if not (0 < linear_size <= step.numel_in(0) and 0 <= linear_inputs <= step.numel_in(1)):

@@ -10,10 +10,13 @@ Each control step (1 ms by default) of the closed loop, at t_k = k*dt:
 3. strategy j turns the measurement into a demand (a level or a desired force), damper j's ``command_for`` into
    a command; the command enters a buffer of the damper's pure delay (at the control rate);
 4. the delayed command is held over the step while RK4 (4 substeps by default) integrates the vehicle and the
-   damper states, the track input interpolated linearly within the step.
+   damper states, the track input interpolated linearly within the step; or, with ``integrator="exponential"``,
+   the vehicle is advanced exactly (e^{A h} and its input integrals, :mod:`efclab.simulate.exponential`) and only
+   the dampers' states by RK4 substeps, their forces fed back within the step (:meth:`ClosedLoop._exponential_step`).
 
 The step is built once in CasADi SX, generated to C with a loop over the steps of a chunk, compiled and cached
-(:func:`efclab.simulate.compiler.compile_stepper`). Two kinds of numbers are inputs of the compiled code rather
+(:func:`efclab.codegen.compile_stepper`; the exponential loop :func:`efclab.codegen.compile_linear_stepper`, whose C
+does the dense products of the vehicle). Two kinds of numbers are inputs of the compiled code rather
 than built into it, so one library serves them all: the vehicle's matrices (their nonzeros — another speed or
 wheel profile loads the same library) and the strategy parameters a tuning loop varies (a strategy that offers
 ``tunable_parameters() -> dict[str, float]`` and ``with_parameters(mapping) -> Strategy``, returning a copy whose
