@@ -1,4 +1,4 @@
-"""Figures of the half-vehicle studies: the sweep (paper Figs. 5-6) and the linear characteristics (Fig. 3).
+"""The verbs' PNGs: the sweep (paper Figs. 5-6), the linear characteristics (Fig. 3), the compare bundle.
 
 Plain :class:`matplotlib.figure.Figure` objects on the Agg canvas (no display, no pyplot state), written
 atomically.
@@ -35,35 +35,23 @@ def _figure(rows: int, columns: int, size_in: tuple[float, float]):
 
 
 def plot_sweep(frame, path: str | Path) -> None:
-    """Transmissibility, H_c,max and (for EFC) lambda_mean versus frequency, log axes (paper Figs. 5, 6a).
+    """Transmissibility (Fig. 5a), H_c,max (Fig. 5b) and, with EFC, lambda_mean versus frequency: the report's
+    figures (:mod:`efclab.figures.sweep`) side by side in one picture.
 
     ``frame`` has the sweep columns (``strategy, frequency_Hz, transmissibility, hc_max_J, lambda_mean``).
     """
+    from efclab.figures.sweep import plot_allocation, plot_kinetic_energy, plot_transmissibility
+
     has_efc = bool((frame["strategy"] == "efc").any())
     figure, axes = _figure(1, 3 if has_efc else 2, (15.0 if has_efc else 11.0, 4.5))
     axes = axes[0]
-    for strategy in dict.fromkeys(frame["strategy"]):
-        rows = frame[frame["strategy"] == strategy].sort_values("frequency_Hz")
-        style = strategy_line_style(strategy)
-        axes[0].plot(rows["frequency_Hz"], rows["transmissibility"], **style)
-        axes[1].plot(rows["frequency_Hz"], rows["hc_max_J"], **style)
-        if strategy == "efc":
-            axes[2].plot(rows["frequency_Hz"], rows["lambda_mean"], **style)
-    axes[0].set_ylabel("carbody acceleration transmissibility / (m/s²)/m")
+    plot_transmissibility(axes[0], frame)
     axes[0].set_title("(a) transmissibility, Eq. 22")
-    axes[1].set_ylabel("maximum carbody kinetic energy $H_{c,max}$ / J")
+    plot_kinetic_energy(axes[1], frame)
     axes[1].set_title("(b) carbody kinetic energy, Eq. 23")
-    for axis in axes[:2]:
-        axis.set_yscale("log")
     if has_efc:
-        axes[2].set_ylabel("mean allocation factor $\\lambda_{mean}$ / –")
+        plot_allocation(axes[2], frame)
         axes[2].set_title("(c) EFC allocation, Eq. 33")
-        axes[2].set_ylim(-0.02, 1.02)
-    for axis in axes:
-        axis.set_xscale("log")
-        axis.set_xlabel("excitation frequency / Hz")
-        axis.grid(True, which="both", alpha=0.3)
-        axis.legend(fontsize=8)
     _save(figure, path)
 
 

@@ -13,6 +13,14 @@ from pathlib import Path
 import numpy as np
 
 from efclab.errors import InputError
+from efclab.figures.sweep import (
+    BANDS_HZ,
+    plot_allocation,
+    plot_beta_study,
+    plot_kinetic_energy,
+    plot_relative_to_soft,
+    plot_transmissibility,
+)
 from efclab.reports.pages import PageCollector, Section, SectionData, register_section
 from efclab.reports.results import (
     SWEEP_BETA_STUDY,
@@ -23,16 +31,13 @@ from efclab.reports.results import (
     present,
     read_csv,
 )
-from efclab.reports.style import CONTENT_RECT, STRATEGY_ORDER, sort_strategies, strategy_label, strategy_line_style
+from efclab.reports.style import CONTENT_RECT, STRATEGY_ORDER, sort_strategies, strategy_label
 from efclab.reports.tables import Table, draw_table, format_number
 
 SWEEP_COLUMNS = ("strategy", "frequency_Hz", "transmissibility", "hc_max_J", "lambda_mean")
 BETA_COLUMNS = ("beta", "frequency_Hz", "transmissibility", "lambda_mean")
-# The frequency bands the paper discusses (§3.3, §4.4), Hz.
-BANDS_HZ = ((0.2, 0.7), (0.7, 2.0), (2.0, 5.0), (5.0, 10.0))
 # The carbody resonance peak is looked for below this frequency (the carbody modes are below 1.5 Hz), Hz.
 PEAK_BELOW_HZ = 2.0
-TRANSMISSIBILITY_LABEL = "carbody acceleration transmissibility $\\hat{F}_c$ / (m s$^{-2}$)/m"
 
 
 def load_sweep(results_directory: Path) -> SectionData:
@@ -71,42 +76,6 @@ def load_sweep(results_directory: Path) -> SectionData:
     return SectionData(content={"sweep": frame, "beta": beta_frame}, files=tuple(files), notes=tuple(notes))
 
 
-def _curves(frame, value: str):
-    """(strategy, frequencies, values) in the paper's strategy order, each sorted by frequency."""
-    for strategy in sort_strategies(frame["strategy"]):
-        rows = frame[frame["strategy"] == strategy].sort_values("frequency_Hz")
-        yield strategy, rows["frequency_Hz"].to_numpy(), rows[value].to_numpy()
-
-
-def _log_frequency_axis(axes) -> None:
-    """Log frequency axis labelled at 1-2-5 steps (0.1, 0.2, 0.5, 1, 2, 5, 10 Hz), not only at decades."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-
-    axes.set_xscale("log")
-    axes.set_xlabel("excitation frequency / Hz")
-    axes.xaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
-    axes.xaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
-    axes.xaxis.set_minor_formatter(NullFormatter())
-
-
-def _allocation_axis(axes, values) -> None:
-    """λ lies in [0, 1]; zoom in when it stays small so the curve can be read."""
-    finite = np.asarray(values, dtype=float)
-    finite = finite[np.isfinite(finite)]
-    top = 1.02 if not finite.size else min(1.02, max(0.1, 1.15 * float(finite.max())))
-    axes.set_ylim(-0.02 * top, top)
-
-
-def _plain_log_y(axes) -> None:
-    """Log y axis labelled 0.5, 1, 2 ... instead of 5 x 10^-1 (ratios near 1 span less than a decade)."""
-    from matplotlib.ticker import FuncFormatter, LogLocator
-
-    axes.set_yscale("log")
-    axes.yaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
-    axes.yaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
-    axes.yaxis.set_minor_formatter(FuncFormatter(lambda value, _: ""))
-
-
 def render_sweep(data: SectionData, pages: PageCollector) -> None:
     frame = data.content["sweep"]
     frequencies = np.sort(frame["frequency_Hz"].unique())
@@ -116,25 +85,13 @@ def render_sweep(data: SectionData, pages: PageCollector) -> None:
         "Half-vehicle sweep: carbody acceleration transmissibility (paper Fig. 5a)",
         f"4 mm sinusoidal track input, {span}; Eq. 22, evaluated over whole cycles at steady state",
     )
-    axes = figure.subplots()
-    for strategy, x, y in _curves(frame, "transmissibility"):
-        axes.plot(x, y, **strategy_line_style(strategy))
-    _log_frequency_axis(axes)
-    axes.set_yscale("log")
-    axes.set_ylabel(TRANSMISSIBILITY_LABEL)
-    axes.legend(loc="best", ncol=2)
+    plot_transmissibility(figure.subplots(), frame)
 
     figure = pages.new_page(
         "Half-vehicle sweep: carbody kinetic energy (paper Fig. 5b)",
         f"Maximum carbody kinetic energy H_c,max (Eq. 23) per excitation frequency, {span}",
     )
-    axes = figure.subplots()
-    for strategy, x, y in _curves(frame, "hc_max_J"):
-        axes.plot(x, y, **strategy_line_style(strategy))
-    _log_frequency_axis(axes)
-    axes.set_yscale("log")
-    axes.set_ylabel("maximum carbody kinetic energy $H_{c,max}$ / J")
-    axes.legend(loc="best", ncol=2)
+    plot_kinetic_energy(figure.subplots(), frame)
 
     figure = pages.new_page(
         "Half-vehicle sweep: strategies relative to soft (paper Fig. 7)",
@@ -142,29 +99,11 @@ def render_sweep(data: SectionData, pages: PageCollector) -> None:
     )
     if "soft" in set(frame["strategy"]):
         axes_ratio, axes_lambda = figure.subplots(2, 1, sharex=True, height_ratios=[2.0, 1.0])
-        soft = frame[frame["strategy"] == "soft"].set_index("frequency_Hz")["transmissibility"]
-        for strategy, x, y in _curves(frame, "transmissibility"):
-            reference = soft.reindex(x).to_numpy()
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ratio = np.where(reference > 0, y / reference, np.nan)
-            axes_ratio.plot(x, ratio, **strategy_line_style(strategy))
-        axes_ratio.axhline(1.0, color="#555555", linewidth=0.8)
-        axes_ratio.set_ylabel("transmissibility relative to soft / –")
-        _plain_log_y(axes_ratio)
-        axes_ratio.legend(loc="best", ncol=4)
-        for low, _ in BANDS_HZ:
-            axes_ratio.axvline(low, color="#bbbbbb", linewidth=0.6, linestyle=":")
+        plot_relative_to_soft(axes_ratio, frame)
+        axes_ratio.set_xlabel("")
     else:
         axes_lambda = figure.subplots()
-    efc = frame[frame["strategy"] == "efc"].sort_values("frequency_Hz")
-    if len(efc):
-        axes_lambda.plot(efc["frequency_Hz"], efc["lambda_mean"], **strategy_line_style("efc"))
-        axes_lambda.legend(loc="upper right")
-    else:
-        axes_lambda.text(0.5, 0.5, "no EFC rows in sweep.csv", transform=axes_lambda.transAxes, ha="center")
-    _allocation_axis(axes_lambda, efc["lambda_mean"])
-    axes_lambda.set_ylabel("mean allocation factor $\\lambda_{mean}$ / –")
-    _log_frequency_axis(axes_lambda)
+    plot_allocation(axes_lambda, frame)
 
     beta = data.content["beta"]
     if beta is not None:
@@ -172,32 +111,9 @@ def render_sweep(data: SectionData, pages: PageCollector) -> None:
             "Half-vehicle sweep: effect of β on EFC (paper Fig. 6)",
             "(a) mean allocation factor λ_mean (Eq. 33) and (b) transmissibility, EFC at each weighting coefficient β",
         )
-        axes_lambda, axes_transmissibility = figure.subplots(1, 2)
-        values = sorted(beta["beta"].unique())
-        colors = _sequential_colors(len(values))
-        for color, value in zip(colors, values, strict=True):
-            rows = beta[beta["beta"] == value].sort_values("frequency_Hz")
-            label = f"β = {value:g} s/m"
-            axes_lambda.plot(rows["frequency_Hz"], rows["lambda_mean"], color=color, label=label)
-            axes_transmissibility.plot(rows["frequency_Hz"], rows["transmissibility"], color=color, label=label)
-        _allocation_axis(axes_lambda, beta["lambda_mean"])
-        axes_lambda.set_ylabel("mean allocation factor $\\lambda_{mean}$ / –")
-        axes_lambda.set_title("(a) allocation factor")
-        axes_transmissibility.set_yscale("log")
-        axes_transmissibility.set_ylabel(TRANSMISSIBILITY_LABEL)
-        axes_transmissibility.set_title("(b) transmissibility")
-        for axes in (axes_lambda, axes_transmissibility):
-            _log_frequency_axis(axes)
-            axes.legend(loc="best")
+        plot_beta_study(*figure.subplots(1, 2), beta)
 
     _band_table_page(frame, pages)
-
-
-def _sequential_colors(count: int) -> list:
-    from matplotlib import colormaps
-
-    colormap = colormaps["viridis"]
-    return [colormap(0.1 + 0.8 * index / max(count - 1, 1)) for index in range(count)]
 
 
 def _band_table_page(frame, pages: PageCollector) -> None:
