@@ -122,11 +122,12 @@ def _run_table(arguments, out, seed, settings, rig) -> int:
         print(json_text(payload, indent=2))
         return 0
     print("rig (lockstep, one-step transport delay) against the in-graph run; difference in %")
-    print(f"{'strategy':<8}{'condition':<14}" + "".join(f"{name[:18]:>30}" for name in INDEX_NAMES))
+    labels = ("Sperling", "jerk RMS / m/s^3", "deflection RMS / mm", "max track shift / kN")
+    print(f"{'strategy':<9}{'condition':<13}" + "".join(f"{label:>30}" for label in labels))
     for row in rows:
         cells = "".join(
             f"{row[f'rig_{name}']:>14.3f} ({row[f'difference_{name}_percent']:+.2f}%)".rjust(30) for name in INDEX_NAMES
         )
-        print(f"{row['strategy']:<8}{row['profile'] + ' ' + format(row['speed_km_per_h'], 'g'):<14}{cells}")
+        print(f"{row['strategy']:<9}{row['profile'] + ' ' + format(row['speed_km_per_h'], 'g'):<13}{cells}")
     print(f"wrote {out / 'rig_table.csv'}, {out / 'rig_table.json'}")
     return 0
