@@ -17,7 +17,6 @@ from efclab.models.track import (
     SampledIrregularity,
     SpeedProfile,
     TrackInputSeries,
-    spectrum,
     synthesise_irregularity,
     track_input_series,
 )
@@ -123,7 +122,7 @@ def random_track(track: TrackSettings, seed: int, length_m: float) -> SampledIrr
     """A scaled random irregularity from ``track``'s spectrum, from s = 0 to ``length_m`` (and 50 m before)."""
     track_rng, _ = seed_generators(seed)
     base = synthesise_irregularity(
-        spectrum(track.spectrum_name),
+        track.irregularity_spectrum(),
         track_rng,
         length_m=length_m + 50.0,
         start_m=-50.0,

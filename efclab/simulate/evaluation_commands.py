@@ -1,5 +1,6 @@
 """The ``evaluate``, ``compare`` and ``calibrate-track`` verbs: thin wrappers over
-:mod:`efclab.simulate.evaluation` and :mod:`efclab.simulate.experiments`.
+:mod:`efclab.simulate.full_vehicle_runs`, :mod:`efclab.simulate.compare` and
+:mod:`efclab.simulate.track_calibration`.
 
 ``efclab evaluate --profile lm --speed 80`` prints the paper's indices per strategy with the change against soft
 (positive: better); ``--json`` prints ``{"results": [{"strategy", "sperling", "jerk_rms_m_per_s3",
@@ -103,9 +104,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     calibrate.add_argument("--out", required=True, metavar="TRACK.toml", help="track file to write")
     calibrate.add_argument("--target", type=float, default=2.29, help="Sperling index of soft (paper Table 3: 2.29)")
-    calibrate.add_argument("--seeds", type=int, default=8, help="seeds 0..N-1 averaged (default 8)")
+    calibrate.add_argument(
+        "--seeds", type=int, help="seeds 0..N-1 averaged (default 8; with --indices 4, each point runs 16 simulations)"
+    )
     calibrate.add_argument("--damper", metavar="DAMPER.toml|json", help="damper file (default: the default damper)")
     calibrate.add_argument("--track", metavar="TRACK.toml", help="starting track file (default: the shipped one)")
+    calibrate.add_argument(
+        "--indices",
+        action="store_true",
+        help="calibrate amplitude and shape (German Omega_c, Omega_r) so that soft matches the paper's soft "
+        "Sperling, deflection and jerk in all four conditions (least squares on relative errors; --seeds default 4)",
+    )
+    calibrate.add_argument("--budget", type=int, default=30, help="with --indices: evaluated points (default 30)")
+    calibrate.add_argument("--workers", type=int, help="with --indices: worker processes (default: one per CPU)")
     calibrate.add_argument("--json", action="store_true", help="print the calibration as JSON")
     calibrate.set_defaults(handler=run_calibrate_command)
 
@@ -282,14 +293,17 @@ def run_calibrate_command(arguments: argparse.Namespace) -> int:
     from efclab.simulate.damper_choice import load_damper
     from efclab.simulate.track_calibration import calibrate_track, track_file_text
 
+    if arguments.indices:
+        return _run_index_calibration(arguments)
     # Sperling's scale ends near 5 ("dangerous"); the paper's soft LM 80 km/h value is 2.29
     check_range(arguments.target, "--target", 0.0, 5.0, low_open=True)
-    check_range(arguments.seeds, "--seeds", 1, MAXIMUM_CALIBRATION_SEEDS)
+    seeds = 8 if arguments.seeds is None else arguments.seeds
+    check_range(seeds, "--seeds", 1, MAXIMUM_CALIBRATION_SEEDS)
     out = check_output_file(arguments.out, "--out")
     settings = _settings(arguments)
     load_damper(arguments.damper)  # checks the file before the runs
     # the file, not the model: the calibration records the damper file and its sha256
-    calibration = calibrate_track(arguments.target, range(arguments.seeds), damper=arguments.damper, settings=settings)
+    calibration = calibrate_track(arguments.target, range(seeds), damper=arguments.damper, settings=settings)
     write_text_atomic(out, track_file_text(calibration, settings))
     write_json_atomic(
         out.with_suffix(".manifest.json"),
@@ -303,4 +317,49 @@ def run_calibrate_command(arguments: argparse.Namespace) -> int:
             f"{calibration.mean_sperling:.4f} (target {calibration.target_sperling:g}, {len(calibration.seeds)} seeds) "
             f"-> {out}"
         )
+    return 0
+
+
+def _run_index_calibration(arguments: argparse.Namespace) -> int:
+    """``calibrate-track --indices``: amplitude and shape on soft's three indices in the four conditions."""
+    from efclab.fileio import manifest, write_json_atomic, write_text_atomic
+    from efclab.parallel import open_executor
+    from efclab.simulate.damper_choice import load_damper
+    from efclab.simulate.track_calibration import calibrate_soft_indices, track_file_text
+
+    seeds = 4 if arguments.seeds is None else arguments.seeds
+    check_range(seeds, "--seeds", 1, MAXIMUM_CALIBRATION_SEEDS)
+    check_range(arguments.budget, "--budget", 2, 1000)
+    if arguments.workers is not None:
+        check_range(arguments.workers, "--workers", 1, 64)
+    out = check_output_file(arguments.out, "--out")
+    settings = _settings(arguments)
+    load_damper(arguments.damper)
+    with open_executor(arguments.workers) as executor:
+        result = calibrate_soft_indices(
+            range(seeds), damper=arguments.damper, settings=settings, budget=arguments.budget, executor=executor
+        )
+    after = result.after
+    note = (
+        f"calibrated (multi-index, efclab calibrate-track --indices): amplitude {after.amplitude_factor:.4f}, "
+        f"Omega_c {after.cutoff_wavenumber_rad_per_m:.4f} rad/m, Omega_r {after.roll_off_wavenumber_rad_per_m:.5f} "
+        f"rad/m by least squares on the relative errors of soft's Sperling, RMS deflection and RMS jerk against the "
+        f"paper's Tables 2-3 in the four conditions, means over seeds {result.seeds[0]}-{result.seeds[-1]}; sum of "
+        f"squares {result.cost_before:.4f} -> {result.cost_after:.4f} ({result.evaluations} evaluations)"
+    )
+    write_text_atomic(out, track_file_text(result.calibration(settings), settings, shape_note=note))
+    write_json_atomic(
+        out.with_suffix(".manifest.json"),
+        manifest("efclab calibrate-track --indices", result.as_dict(), _input_files(arguments)),
+    )
+    if arguments.json:
+        print(json_text(result.as_dict(), indent=2))
+    else:
+        for row in result.rows():
+            print(
+                f"{row['profile']:4s} {row['speed_km_per_h']:5.0f} {row['index']:18s} paper {row['paper']:6.2f} "
+                f"before {row['before']:6.2f} ({row['error_before_percent']:+6.1f} %) after {row['after']:6.2f} "
+                f"({row['error_after_percent']:+6.1f} %)"
+            )
+        print(f"{note} -> {out}")
     return 0

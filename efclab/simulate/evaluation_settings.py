@@ -16,9 +16,7 @@ from efclab.control.sensing import SensingSettings, butterworth_lowpass_coeffici
 from efclab.control.strategies import STRATEGY_NAMES
 from efclab.errors import InputError
 from efclab.metrics.sperling import SperlingSettings
-from efclab.models.track import (
-    spectrum,
-)
+from efclab.models.track import GermanSpectrum, spectrum
 
 STRATEGY_ORDER = STRATEGY_NAMES  # the paper's table order, defined once with the strategies
 
@@ -54,6 +52,9 @@ class TrackSettings:
         square; the calibration of the file
     minimum_wavelength_m, maximum_wavelength_m : synthesised band, m
     spacing_m : sample spacing of the synthesised track, m
+    cutoff_wavenumber_rad_per_m, roll_off_wavenumber_rad_per_m : the German spectrum's shape Omega_c and Omega_r,
+        rad/m (default: the published 0.8246 and 0.0206); the multi-index calibration may set them
+        (docs/evaluation.md); a non-German spectrum takes only the defaults
     """
 
     spectrum_name: str = "german_low"
@@ -61,10 +62,19 @@ class TrackSettings:
     minimum_wavelength_m: float = 1.0
     maximum_wavelength_m: float = 120.0
     spacing_m: float = 0.05
+    cutoff_wavenumber_rad_per_m: float = GermanSpectrum.cutoff_wavenumber_rad_per_m
+    roll_off_wavenumber_rad_per_m: float = GermanSpectrum.roll_off_wavenumber_rad_per_m
 
     def __post_init__(self) -> None:
-        spectrum(self.spectrum_name)  # validates the name
-        for name in ("amplitude_factor", "minimum_wavelength_m", "maximum_wavelength_m", "spacing_m"):
+        self.irregularity_spectrum()  # validates the name and the shape
+        for name in (
+            "amplitude_factor",
+            "minimum_wavelength_m",
+            "maximum_wavelength_m",
+            "spacing_m",
+            "cutoff_wavenumber_rad_per_m",
+            "roll_off_wavenumber_rad_per_m",
+        ):
             value = getattr(self, name)
             if (
                 isinstance(value, bool)
@@ -74,6 +84,18 @@ class TrackSettings:
                 raise ValueError(f"TrackSettings.{name} must be a finite positive number, got {value!r}")
         if self.minimum_wavelength_m >= self.maximum_wavelength_m:
             raise ValueError("TrackSettings: minimum wavelength must be below the maximum wavelength")
+
+    def irregularity_spectrum(self):
+        """The spectrum of the track, with the shape of these settings (amplitude not applied)."""
+        base = spectrum(self.spectrum_name)
+        shape = (self.cutoff_wavenumber_rad_per_m, self.roll_off_wavenumber_rad_per_m)
+        if hasattr(base, "roll_off_wavenumber_rad_per_m"):
+            return dataclasses.replace(
+                base, cutoff_wavenumber_rad_per_m=float(shape[0]), roll_off_wavenumber_rad_per_m=float(shape[1])
+            )
+        if shape != (GermanSpectrum.cutoff_wavenumber_rad_per_m, GermanSpectrum.roll_off_wavenumber_rad_per_m):
+            raise ValueError(f"TrackSettings: the {self.spectrum_name} spectrum has no Omega_c/Omega_r shape to set")
+        return base
 
 
 def read_track_settings(path: str | Path | None = None) -> TrackSettings:
