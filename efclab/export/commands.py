@@ -151,23 +151,10 @@ def write_strategy_config(strategy_name: str, path: str, damper_file: str | None
     return config
 
 
-# Valid ranges of the strategies' tunable settings in an exported config: an order of magnitude around what the
-# tuner searches (c_sky 1e4-1e6 N*s/m, alpha -0.6-0.8, beta 0-3000 s/m, k_sc 0.1-10 k_s), the Oustaloup
-# approximation's |alpha| < 1 and the 1 kHz step's Nyquist limit for SH-ADD's frequency selector.
-PARAMETER_RANGES = {
-    "c_sky_Ns_per_m": (0.0, 1.0e7, "N*s/m"),
-    "fractional_order": (-0.999, 0.999, ""),
-    "beta_s_per_m": (0.0, 1.0e4, "s/m"),
-    "isolation_stiffness_N_per_m": (0.0, 1.0e8, "N/m"),
-    "secondary_stiffness_N_per_m": (0.0, 1.0e8, "N/m"),
-    "frequency_selector_rad_per_s": (0.0, 3141.6, "rad/s"),
-}
-
-
 def check_parameter_ranges(config_path: str) -> None:
     """Refuse a config whose tunable settings lie outside :data:`PARAMETER_RANGES` (e.g. c_sky = 1e30)."""
     from efclab.errors import InputError, check_range
-    from efclab.export.config import ControllerConfig
+    from efclab.export.config import PARAMETER_RANGES, ControllerConfig
 
     for name, value in ControllerConfig.read(config_path).strategy.tunable_parameters().items():
         if name in PARAMETER_RANGES:

@@ -77,6 +77,18 @@ _SI_UNITS = {
 }
 _COEFFICIENT_TOLERANCE = 1e-12  # relative: listed coefficients must be the ones the parameters give
 
+# Valid ranges of the strategies' tunable settings in an exported config: an order of magnitude around what the
+# tuner searches (c_sky 1e4-1e6 N*s/m, alpha -0.6-0.8, beta 0-3000 s/m, k_sc 0.1-10 k_s), the Oustaloup
+# approximation's |alpha| < 1 and the 1 kHz step's Nyquist limit for SH-ADD's frequency selector.
+PARAMETER_RANGES = {
+    "c_sky_Ns_per_m": (0.0, 1.0e7, "N*s/m"),
+    "fractional_order": (-0.999, 0.999, ""),
+    "beta_s_per_m": (0.0, 1.0e4, "s/m"),
+    "isolation_stiffness_N_per_m": (0.0, 1.0e8, "N/m"),
+    "secondary_stiffness_N_per_m": (0.0, 1.0e8, "N/m"),
+    "frequency_selector_rad_per_s": (0.0, 3141.6, "rad/s"),
+}
+
 
 @dataclass(frozen=True)
 class SensorScaling:

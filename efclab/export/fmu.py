@@ -35,10 +35,7 @@ from efclab.codegen import CompilerSettings
 from efclab.control.sensing import SIGNAL_NAMES
 from efclab.control.strategies import EnergyFlowControl
 from efclab.errors import InputError
-from efclab.export.config import (
-    ControllerConfig,
-    ExportedController,
-)
+from efclab.export.config import PARAMETER_RANGES, ControllerConfig, ExportedController
 from efclab.fileio import atomic_path
 from efclab.models.damper.base import Demand
 
@@ -69,15 +66,16 @@ _INPUT_UNITS = {
     "deflection": ("m", "secondary lateral deflection y_cf = y_c - y_f"),
     "deflection_rate": ("m/s", "secondary lateral deflection rate dy_cf/dt"),
 }
-# Unit, bounds and description of each parameter a strategy can offer (command limits are added per damper).
+# Unit and description of each parameter a strategy can offer; bounds from config.PARAMETER_RANGES (command
+# limits are added per damper).
 _PARAMETERS = {
-    "c_sky_Ns_per_m": ("N.s/m", 0.0, math.inf, "EFC kinetic-energy regulation gain c_sky"),
-    "fractional_order": ("1", -0.999999, 0.999999, "EFC fractional order alpha of D^alpha"),
-    "beta_s_per_m": ("s/m", 0.0, math.inf, "EFC weighting coefficient beta of lambda = tanh((beta v_c)^4)"),
-    "isolation_stiffness_N_per_m": ("N/m", 0.0, math.inf, "EFC isolation gain k_sc"),
-    "secondary_stiffness_N_per_m": ("N/m", 0.0, math.inf, "PDD gain k_s"),
-    "frequency_selector_rad_per_s": ("rad/s", 0.0, math.inf, "SH-ADD frequency selector a"),
-    "level": ("1", 0.0, 1.0, "passive damping level u: c_min + u (c_max - c_min), or u x 1 A"),
+    "c_sky_Ns_per_m": ("N.s/m", "EFC kinetic-energy regulation gain c_sky"),
+    "fractional_order": ("1", "EFC fractional order alpha of D^alpha"),
+    "beta_s_per_m": ("s/m", "EFC weighting coefficient beta of lambda = tanh((beta v_c)^4)"),
+    "isolation_stiffness_N_per_m": ("N/m", "EFC isolation gain k_sc"),
+    "secondary_stiffness_N_per_m": ("N/m", "PDD gain k_s"),
+    "frequency_selector_rad_per_s": ("rad/s", "SH-ADD frequency selector a"),
+    "level": ("1", "passive damping level u: c_min + u (c_max - c_min), or u x 1 A"),
 }
 
 
@@ -128,7 +126,8 @@ def signal_list(config: ControllerConfig) -> list[dict[str, object]]:
             unit, minimum, maximum = command_unit, lower, upper
             description = f"{'lower' if name.endswith('minimum') else 'upper'} limit of the damper command"
         else:
-            unit, minimum, maximum, description = _PARAMETERS[name]
+            unit, description = _PARAMETERS[name]
+            minimum, maximum, _ = PARAMETER_RANGES.get(name, (0.0, 1.0, ""))  # only the level lacks a range
         variables.append(
             {
                 "name": name,
