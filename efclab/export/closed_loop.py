@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import ctypes
 import logging
+import shutil
 import tempfile
+from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -60,19 +62,21 @@ class ExternalCommand(Strategy):
 # ------------------------------------------------------------------------------------------------ controllers
 
 
-class ControllerInstance:
+class ControllerInstance(ABC):
     """One instance of an exported controller (one per damper): ``step(raw) -> command``."""
 
     command_name: str  # "current_A" or "damping_Ns_per_m"
     strategy_name: str
 
+    @abstractmethod
     def reset(self) -> None:
-        raise NotImplementedError
+        """Back to the initial state (the documented all-zero state)."""
 
+    @abstractmethod
     def step(self, raw: np.ndarray) -> float:
-        raise NotImplementedError
+        """One 1 ms step on the four raw sensed signals (SI); returns the command in ``command_name``'s unit."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - most instances hold nothing to release
         """Release what the instance holds (the FMU instance)."""
 
 
@@ -159,6 +163,7 @@ class FMUController(ControllerInstance):
         description = read_model_description(str(fmu_path))
         if description.coSimulation is None:
             raise InputError(f"{fmu_path}: not a co-simulation FMU")
+        self._owns_unzipped = unzipped is None  # the first instance extracts, and removes the folder at close
         self.unzipped = Path(unzipped) if unzipped is not None else Path(extract(str(fmu_path)))
         self.fmu_path = Path(fmu_path)
         references = {variable.name: variable.valueReference for variable in description.modelVariables}
@@ -206,6 +211,8 @@ class FMUController(ControllerInstance):
             self._fmu.terminate()
         finally:
             self._fmu.freeInstance()
+            if self._owns_unzipped:
+                shutil.rmtree(self.unzipped, ignore_errors=True)  # loaded libraries stay mapped
 
 
 def check_controller_path(path: str | Path) -> Path:
