@@ -247,10 +247,12 @@ def compile_stepper(function: casadi.Function, settings: CompilerSettings | None
     return _loaded_stepper(function, cached_library(generated_code(function) + loop, settings))
 
 
-# The loop of compile_linear_stepper. The dense linear update is plain C (column by column: axpy loops of a
-# size fixed at compile time, which gcc vectorises without reassociating sums); the step function does the rest.
+# The loop of compile_linear_stepper. The dense linear update is plain C: the matrices are copied once per call into
+# zero-padded blocks of BLOCK rows, and each block of the result is accumulated in registers over all columns (gcc
+# vectorises the fixed-size inner loops without reassociating sums: each row's sum keeps its order).
 _LINEAR_STEPPER_LOOP = """
 #include <stdlib.h>
+#include <string.h>
 CASADI_SYMBOL_EXPORT int PLACEHOLDER_run(const casadi_real* x0, const casadi_real* inputs,
                                          const casadi_real* constants, casadi_real* states, casadi_real* outputs,
                                          long long steps) {
@@ -259,31 +261,43 @@ CASADI_SYMBOL_EXPORT int PLACEHOLDER_run(const casadi_real* x0, const casadi_rea
   const casadi_real* transition = constants + STEP_CONSTANTS;
   const casadi_real* input_gain = transition + FREE_SIZE * LINEAR_SIZE;
   const casadi_real* coupling_gain = input_gain + FREE_SIZE * LINEAR_INPUTS;
-  casadi_real free_response[FREE_SIZE];
+  casadi_real free_response[FREE_ROWS];
+  casadi_real stacked[LINEAR_SIZE + LINEAR_INPUTS];
   casadi_real coupling[COUPLING_SIZE + 1];
   casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * (INTEGER_WORK + 1));
   casadi_real* w = (casadi_real*) malloc(sizeof(casadi_real) * (REAL_WORK + 1));
+  casadi_real* free_gain = (casadi_real*) calloc(FREE_ROWS * (LINEAR_SIZE + LINEAR_INPUTS), sizeof(casadi_real));
+  casadi_real* back_gain = (casadi_real*) calloc(LINEAR_ROWS * COUPLING_SIZE + 1, sizeof(casadi_real));
   long long k;
-  int i, j, flag = 0;
-  if (!iw || !w) {
+  int b, i, j, flag = 0;
+  if (!iw || !w || !free_gain || !back_gain) {
     free(iw);
     free(w);
+    free(free_gain);
+    free(back_gain);
     return -1;
   }
+  for (j = 0; j < LINEAR_SIZE; ++j)
+    memcpy(free_gain + j * FREE_ROWS, transition + j * FREE_SIZE, sizeof(casadi_real) * FREE_SIZE);
+  for (j = 0; j < LINEAR_INPUTS; ++j)
+    memcpy(free_gain + (LINEAR_SIZE + j) * FREE_ROWS, input_gain + j * FREE_SIZE, sizeof(casadi_real) * FREE_SIZE);
+  for (j = 0; j < COUPLING_SIZE; ++j)
+    memcpy(back_gain + j * LINEAR_ROWS, coupling_gain + j * LINEAR_SIZE, sizeof(casadi_real) * LINEAR_SIZE);
   for (k = 0; k < steps; ++k) {
     const casadi_real* x = k == 0 ? x0 : states + (k - 1) * STATE_SIZE;
     const casadi_real* u = inputs + k * INPUT_SIZE;
     casadi_real* x_next = states + k * STATE_SIZE;
-    for (i = 0; i < FREE_SIZE; ++i) free_response[i] = 0.0;
-    for (j = 0; j < LINEAR_SIZE; ++j) {
-      const casadi_real value = x[j];
-      const casadi_real* column = transition + j * FREE_SIZE;
-      for (i = 0; i < FREE_SIZE; ++i) free_response[i] += column[i] * value;
-    }
-    for (j = 0; j < LINEAR_INPUTS; ++j) {
-      const casadi_real value = u[j];
-      const casadi_real* column = input_gain + j * FREE_SIZE;
-      for (i = 0; i < FREE_SIZE; ++i) free_response[i] += column[i] * value;
+    for (j = 0; j < LINEAR_SIZE; ++j) stacked[j] = x[j];
+    for (j = 0; j < LINEAR_INPUTS; ++j) stacked[LINEAR_SIZE + j] = u[j];
+    for (b = 0; b < FREE_ROWS; b += BLOCK) {
+      casadi_real sum[BLOCK];
+      for (i = 0; i < BLOCK; ++i) sum[i] = 0.0;
+      for (j = 0; j < LINEAR_SIZE + LINEAR_INPUTS; ++j) {
+        const casadi_real value = stacked[j];
+        const casadi_real* column = free_gain + j * FREE_ROWS + b;
+        for (i = 0; i < BLOCK; ++i) sum[i] += column[i] * value;
+      }
+      for (i = 0; i < BLOCK; ++i) free_response[b + i] = sum[i];
     }
     arg[0] = x;
     arg[1] = u;
@@ -296,17 +310,26 @@ CASADI_SYMBOL_EXPORT int PLACEHOLDER_run(const casadi_real* x0, const casadi_rea
       flag = 1;
       break;
     }
-    for (j = 0; j < COUPLING_SIZE; ++j) {
-      const casadi_real value = coupling[j];
-      const casadi_real* column = coupling_gain + j * LINEAR_SIZE;
-      for (i = 0; i < LINEAR_SIZE; ++i) x_next[i] += column[i] * value;
+    for (b = 0; b < LINEAR_ROWS; b += BLOCK) {
+      casadi_real sum[BLOCK];
+      const int rows = LINEAR_SIZE - b < BLOCK ? LINEAR_SIZE - b : BLOCK;
+      for (i = 0; i < BLOCK; ++i) sum[i] = 0.0;
+      for (j = 0; j < COUPLING_SIZE; ++j) {
+        const casadi_real value = coupling[j];
+        const casadi_real* column = back_gain + j * LINEAR_ROWS + b;
+        for (i = 0; i < BLOCK; ++i) sum[i] += column[i] * value;
+      }
+      for (i = 0; i < rows; ++i) x_next[b + i] += sum[i];
     }
   }
   free(iw);
   free(w);
+  free(free_gain);
+  free(back_gain);
   return flag;
 }
 """
+LINEAR_BLOCK_ROWS = 16  # rows of a block of the dense update: 4 AVX2 registers of accumulators
 
 
 def linear_stepper_function(step: casadi.Function, linear_size: int, linear_inputs: int) -> casadi.Function:
@@ -364,6 +387,9 @@ def compile_linear_stepper(
         "INPUT_SIZE": step.numel_in(1),
         "OUTPUT_SIZE": step.numel_out(1),
         "STEP_CONSTANTS": step.numel_in(2),
+        "FREE_ROWS": -(-step.numel_in(3) // LINEAR_BLOCK_ROWS) * LINEAR_BLOCK_ROWS,
+        "LINEAR_ROWS": -(-linear_size // LINEAR_BLOCK_ROWS) * LINEAR_BLOCK_ROWS,
+        "BLOCK": LINEAR_BLOCK_ROWS,
         "FREE_SIZE": step.numel_in(3),
         "LINEAR_SIZE": linear_size,
         "LINEAR_INPUTS": linear_inputs,
