@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from efclab.backend import NUMPY
-from efclab.control.sensing import SIGNAL_NAMES
+from efclab.control.sensing import SIGNAL_NAMES, SensingSettings
 from efclab.control.strategies import make_strategy
 from efclab.export.config import ControllerConfig, ExportedController, config_for_strategy, controller_config_for
 
@@ -45,10 +45,12 @@ def built(tmp_path_factory):
     from efclab.export.config import MRInverseCommand
 
     mr_command = MRInverseCommand.of(hand_built_mr_damper())  # the inverse table inside the FMU
+    delayed = SensingSettings(delay_s=2e-3)
     for name, config in (
         ("efc", controller_config_for(1.1e5, 0.2, 20.0)),
         ("sh", config_for_strategy(make_strategy("sh"))),
-        ("efc_mr", controller_config_for(0.9e5, 0.3, 25.0, damper_command=mr_command)),
+        # with an extra 2 ms delay in its sensing chain
+        ("efc_mr", controller_config_for(0.9e5, 0.3, 25.0, damper_command=mr_command, sensing=delayed)),
     ):
         config_path = folder / f"{name}.toml"
         config.write(config_path)
