@@ -314,6 +314,11 @@ def run_loop_with_controllers(
     chunk_start = 0
     controller_seconds = plant_seconds = 0.0
     for k in range(steps):
+        if transport_delay_steps and pending[0] != [float(state[index]) for index in level_index]:
+            # with a transport delay this step's command is known already: no second run of the plant's step
+            state = state.copy()
+            state[level_index] = pending[0]
+            states[k] = state
         started = time.perf_counter()
         next_states, row = stepper.run(state, inputs[k : k + 1], constants)
         plant_seconds += time.perf_counter() - started

@@ -44,15 +44,23 @@ def test_exported_controller_in_the_loop_gives_the_in_graph_indices(strategy, ki
     assert 0 < info.plant_reruns < info.steps  # the command changed on some steps, not on all
 
 
-def test_a_transport_delay_changes_the_run_and_a_wrong_damper_kind_is_refused(settings, tmp_path):
+def test_a_transport_delay_is_one_more_step_of_command_delay_and_a_wrong_damper_kind_is_refused(settings, tmp_path):
+    import dataclasses
+
     from efclab.control.strategies import make_strategy
     from efclab.export.config import config_for_strategy
+    from efclab.simulate.damper_choice import load_damper
 
     config = tmp_path / "pdd.toml"
     write_strategy_config("pdd", str(config))
     direct, _ = run_exported_evaluation("lm", 80.0, config, seed=1, settings=settings)
     delayed, _ = run_exported_evaluation("lm", 80.0, config, seed=1, settings=settings, transport_delay_steps=1)
     assert delayed.indices.jerk_rms_m_per_s3 != pytest.approx(direct.indices.jerk_rms_m_per_s3, rel=1e-9)
+    # independent: the in-graph loop whose MR current driver waits 1 ms longer (its delay buffer one step longer)
+    damper = load_damper(None)
+    later = dataclasses.replace(damper, lag=dataclasses.replace(damper.lag, delay_s=damper.lag.delay_s + 1e-3))
+    in_graph = run_evaluation("lm", 80.0, "pdd", seed=1, damper=later, settings=settings)
+    assert_same_indices(delayed.indices, in_graph.indices)
     ideal = tmp_path / "ideal.toml"
     config_for_strategy(make_strategy("pdd")).write(ideal)  # commands a damping, N*s/m
     with pytest.raises(InputError, match="damping_Ns_per_m"):
