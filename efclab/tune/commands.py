@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 from efclab.errors import EfclabError, InputError, check_range, check_seed
-from efclab.fileio import check_output_file
+from efclab.fileio import check_output_file, json_text
 
 PROFILE_CHOICES = ("lm", "worn", "both")
 OBJECTIVE_CHOICES = ("full-vehicle", "synthetic")
@@ -204,7 +203,7 @@ def run_tune(arguments: argparse.Namespace) -> int:
     )
     summary = result.summary()
     if arguments.json:
-        print(json.dumps(summary))
+        print(json_text(summary))
     else:
         described = _describe_best(summary["best"])
         print(f"best {described} ({result.evaluations} evaluations, {result.stop_reason}); wrote {out}")
@@ -267,7 +266,7 @@ def _run_pareto(arguments: argparse.Namespace, damper: Path | None, out: Path) -
     )
     summary = result.summary()
     if arguments.json:
-        print(json.dumps(summary))
+        print(json_text(summary))
     else:
         print(
             f"front of {len(summary['front'])} points from {result.evaluations} evaluations; L_tos optimum "
@@ -310,7 +309,7 @@ def run_grid_study(arguments: argparse.Namespace) -> int:
     )
     summary = study.summary()
     if arguments.json:
-        print(json.dumps(summary))
+        print(json_text(summary))
     else:
         best = summary["best"]
         print(
