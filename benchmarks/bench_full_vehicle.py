@@ -29,6 +29,7 @@ for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
 import math  # noqa: E402
+import statistics  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -60,13 +61,18 @@ def speed(damper, simulated_s: float, repeats: int, reference_s: float) -> None:
     wall = {integrator: math.inf for integrator in INTEGRATORS}
     cpu = dict(wall)
     results = {}
-    # Interleaved, so that a change of the machine's load between them does not favour either.
+    ratios = []
+    # Interleaved, so that a change of the machine's load between them does not favour either; the ratio of
+    # each round's pair of CPU times is the figure least moved by other jobs.
     for _ in range(max(1, repeats)):
+        spent = {}
         for integrator, (compiled, track, _) in loops.items():
             started, cpu_started = time.perf_counter(), time.process_time()
             results[integrator] = compiled.simulator.simulate(track)
+            spent[integrator] = time.process_time() - cpu_started
             wall[integrator] = min(wall[integrator], time.perf_counter() - started)
-            cpu[integrator] = min(cpu[integrator], time.process_time() - cpu_started)
+            cpu[integrator] = min(cpu[integrator], spent[integrator])
+        ratios.append(spent["rk4"] / spent["exponential"])
     rates = {}
     for integrator, (compiled, _, build_s) in loops.items():
         rates[integrator] = (
@@ -86,8 +92,11 @@ def speed(damper, simulated_s: float, repeats: int, reference_s: float) -> None:
     ratio_wall = rates["rk4"][2] / rates["exponential"][2]
     ratio_cpu = rates["rk4"][3] / rates["exponential"][3]
     best = rates["exponential"][1]
+    quartiles = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else ratios * 3
     print(
-        f"  exponential vs RK4: {ratio_wall:.2f}x faster by wall time, {ratio_cpu:.2f}x by CPU time; "
+        f"  exponential vs RK4: {ratio_wall:.2f}x faster by best wall time, {ratio_cpu:.2f}x by best CPU time, "
+        f"{statistics.median(ratios):.2f}x the median of {len(ratios)} rounds' CPU-time ratios (quartiles "
+        f"{quartiles[0]:.2f}-{quartiles[2]:.2f}); "
         f"{best:.0f}x real time per core (target >= {REAL_TIME_TARGET:g}x: "
         f"{'met' if best >= REAL_TIME_TARGET else 'NOT met'})"
     )
@@ -108,6 +117,32 @@ def speed(damper, simulated_s: float, repeats: int, reference_s: float) -> None:
     exponential = results["exponential"][2]
     difference = np.max(np.abs(exponential[name] - result[name])) / np.max(np.abs(result[name]))
     print(f"  largest difference exponential vs RK4 over the run: {difference:.1e} of the front-floor peak")
+
+
+def operations(damper) -> None:
+    """Where the exponential step's work goes, in operations of the symbolic step (load-independent)."""
+    from efclab.simulate.closed_loop import ClosedLoop, SimulationSettings
+
+    settings = dataclasses.replace(evaluation_settings.EvaluationSettings(), integrator="exponential")
+    counts = {}
+    for strategy, substeps in (("efc", 2), ("efc", 1), ("soft", 2)):
+        template = loop_cache.compiled_condition("lm", 80.0, strategy, damper, settings).loop
+        loop = ClosedLoop(
+            template.vehicle,
+            template.dampers,
+            template.strategies,
+            template.sensing,
+            SimulationSettings(substeps=substeps, integrator="exponential"),
+        )
+        counts[(strategy, substeps)] = loop.step_functions()[0].n_instructions()
+    total = counts[("efc", 2)]
+    substep = counts[("efc", 2)] - counts[("efc", 1)]
+    law = counts[("efc", 2)] - counts[("soft", 2)]
+    print(
+        f"  the exponential EFC step: {total} operations (plus the dense products in C); one damper substep of both "
+        f"dampers {substep} ({substep / total:.0%} per substep), EFC's law and inverse model beyond soft's "
+        f"{law} ({law / total:.0%})"
+    )
 
 
 def accuracy(damper, run_settings, condition_list, strategies) -> None:
@@ -155,7 +190,7 @@ def accuracy(damper, run_settings, condition_list, strategies) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--damper", help="damper file (.json MR, .toml ideal); default: the evaluation's default")
-    parser.add_argument("--repeats", type=int, default=5, help="timed repetitions of each run (best kept)")
+    parser.add_argument("--repeats", type=int, default=15, help="timed rounds of the two runs (best kept)")
     parser.add_argument("--smallest", action="store_true", help="a few seconds: 2 s runs, one condition")
     parser.add_argument("--skip-accuracy", action="store_true", help="time only")
     arguments = parser.parse_args()
@@ -169,6 +204,7 @@ def main() -> None:
         condition_list, strategies = (("lm", 80.0),), ("add",)
     else:
         speed(damper, 20.0, arguments.repeats, 2.0)
+        operations(damper)
         run_settings = evaluation_settings.EvaluationSettings()
         condition_list, strategies = evaluation_settings.PAPER_CONDITIONS, evaluation_settings.STRATEGY_ORDER
     if not arguments.skip_accuracy:
