@@ -347,7 +347,9 @@ def _run_index_calibration(arguments: argparse.Namespace) -> int:
         f"paper's Tables 2-3 in the four conditions, means over seeds {result.seeds[0]}-{result.seeds[-1]}; sum of "
         f"squares {result.cost_before:.4f} -> {result.cost_after:.4f} ({result.evaluations} evaluations)"
     )
-    write_text_atomic(out, track_file_text(result.calibration(settings), settings, shape_note=note))
+    if result.damper_file:
+        note += f"; damper {result.damper_file} (sha256 {result.damper_sha256})"
+    write_text_atomic(out, track_file_text(result.calibration(settings), settings, shape_note=note, how=note))
     write_json_atomic(
         out.with_suffix(".manifest.json"),
         manifest("efclab calibrate-track --indices", result.as_dict(), _input_files(arguments)),

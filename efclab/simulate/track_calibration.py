@@ -153,7 +153,7 @@ def _toml_string(text: str) -> str:
 
 
 def track_file_text(
-    calibration: TrackCalibration, settings: EvaluationSettings, note: str = "", shape_note: str = ""
+    calibration: TrackCalibration, settings: EvaluationSettings, note: str = "", shape_note: str = "", how: str = ""
 ) -> str:
     """The track file (``data/track/calibrated_track.toml`` format) of a calibration, with its provenance."""
     track = calibration.track
@@ -163,7 +163,7 @@ def track_file_text(
     if calibration.damper_file:
         # the file and its hash name the damper exactly (an MR damper's description is its whole table)
         damper = f"{damper.split('(')[0].strip()} of {calibration.damper_file} (sha256 {calibration.damper_sha256})"
-    how = (
+    how = how or (
         f"calibrated: {calibration.strategy} suspension, {calibration.profile} wheel, "
         f"{calibration.speed_km_per_h:g} km/h, {settings.duration_s:g} s after a {settings.lead_in_s:g} s lead-in, "
         f"damper {damper}, mean lateral Sperling index over seeds "
