@@ -133,7 +133,10 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=20.0, help="simulated seconds of the closed loops")
     parser.add_argument("--realtime", type=float, default=60.0, help="simulated seconds of the realtime rig (0: skip)")
     parser.add_argument("--steps", type=int, default=20000, help="controller steps of the step-cost part")
+    parser.add_argument("--smallest", action="store_true", help="seconds: 0.5 s loops, 500 steps, no realtime rig")
     arguments = parser.parse_args()
+    if arguments.smallest:
+        arguments.seconds, arguments.realtime, arguments.steps = 0.5, 0.0, 500
     from efclab.export.commands import write_strategy_config
     from efclab.export.fmu import build_fmu
 
