@@ -77,7 +77,9 @@ def bench_methods(trials: int, budget: int) -> None:
             gaps, beats, within = [], 0, 0
             started = time.perf_counter()
             for trial, objective in enumerate(objectives):
-                settings = OptimiserSettings(method=method, starts=starts, budget=budget, seed=trial, **extra)
+                settings = OptimiserSettings(
+                    method=method, starts=starts, budget=budget, seed=trial, space=objective.space, **extra
+                )
                 value = optimise(objective, settings).best_summary()["L_tos"]
                 gaps.append(value - best_values[trial])
                 beats += value <= grid[trial]
