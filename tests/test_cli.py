@@ -9,7 +9,7 @@ def test_cli_lists_every_verb():
 
     help_text = cli.build_parser().format_help()
     verbs = ("convert", "identify", "validate", "sweep", "linear-response", "evaluate", "compare")
-    verbs += ("calibrate-track", "ride", "modes", "tune", "grid", "export", "report", "run")
+    verbs += ("calibrate-track", "ride", "modes", "tune", "grid", "export", "rig", "report", "run")
     for verb in verbs:
         assert verb in help_text, verb
     original = cli.COMMAND_MODULES
