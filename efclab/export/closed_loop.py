@@ -274,7 +274,7 @@ def run_loop_with_controllers(
     """
     import time
 
-    from efclab.simulate.closed_loop import _check_divergence, _result
+    from efclab.simulate.closed_loop import check_divergence, simulation_result
 
     if len(controllers) != len(loop.dampers) and exchange is None:
         raise InputError(f"the vehicle has {len(loop.dampers)} dampers; got {len(controllers)} controllers")
@@ -348,9 +348,11 @@ def run_loop_with_controllers(
         state = next_states[0]
         states[k + 1] = state
         if k + 1 - chunk_start == loop.settings.chunk_steps or k + 1 == steps:
-            _check_divergence(loop, states[chunk_start + 1 : k + 2], chunk_start, dt)
+            check_divergence(loop, states[chunk_start + 1 : k + 2], chunk_start, dt)
             chunk_start = k + 1
-    result = _result(loop, states[:steps], outputs, state.copy(), parameters, "compiled plant + exported controller")
+    result = simulation_result(
+        loop, states[:steps], outputs, state.copy(), parameters, "compiled plant + exported controller"
+    )
     info = ExportedRunInfo(
         controller=type(controllers[0]).__name__ if controllers else "exchange",
         steps=steps,

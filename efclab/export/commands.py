@@ -75,13 +75,13 @@ def run_evaluate_exported(arguments: argparse.Namespace) -> int:
     from efclab.fileio import json_text
     from efclab.simulate.conditions import check_condition
     from efclab.simulate.damper_choice import describe_damper, load_damper
-    from efclab.simulate.evaluation_commands import MAXIMUM_DURATION_S, _settings
+    from efclab.simulate.evaluation_commands import MAXIMUM_DURATION_S, settings_from_arguments
     from efclab.simulate.full_vehicle_runs import run_evaluation
 
     check_condition(arguments.profile, arguments.speed)
     check_range(arguments.duration, "--duration", 0.0, MAXIMUM_DURATION_S, "s", low_open=True)
     seed = check_seed(arguments.seed)
-    settings = _settings(arguments, arguments.duration)
+    settings = settings_from_arguments(arguments, arguments.duration)
     damper = load_damper(arguments.damper)
     exported, info = run_exported_evaluation(
         arguments.profile, arguments.speed, arguments.controller, seed, damper, settings

@@ -730,8 +730,10 @@ class CompiledSimulator:
             stop = min(first + chunk, steps)
             states = all_states[first + 1 : stop + 1]
             self.stepper.run(all_states[first], inputs[first:stop], constants, states, outputs[first:stop])
-            _check_divergence(loop, states, first, loop.settings.control_step_s)
-        return _result(loop, all_states[:steps], outputs, all_states[steps].copy(), parameter_vector, "compiled")
+            check_divergence(loop, states, first, loop.settings.control_step_s)
+        return simulation_result(
+            loop, all_states[:steps], outputs, all_states[steps].copy(), parameter_vector, "compiled"
+        )
 
     def simulate_many(
         self,
@@ -764,7 +766,7 @@ class CompiledSimulator:
             return list(pool.map(one, range(count)))
 
 
-def _check_divergence(loop: ClosedLoop, block: np.ndarray, first_step: int, dt: float) -> None:
+def check_divergence(loop: ClosedLoop, block: np.ndarray, first_step: int, dt: float) -> None:
     """Raise if any state of ``block`` (the states after steps first_step, first_step + 1, ...) is implausible."""
     vehicle_size = 2 * loop.vehicle.size
     with np.errstate(invalid="ignore", over="ignore"):
@@ -784,9 +786,10 @@ def _check_divergence(loop: ClosedLoop, block: np.ndarray, first_step: int, dt: 
         )
 
 
-def _result(
+def simulation_result(
     loop: ClosedLoop, states: np.ndarray, outputs: np.ndarray, final: np.ndarray, parameters: np.ndarray, kind: str
 ) -> SimulationResult:
+    """The result of a run of ``loop``: named outputs and states per control step (``kind`` names the simulator)."""
     steps = states.shape[0]
     dt = loop.settings.control_step_s
     metadata = {

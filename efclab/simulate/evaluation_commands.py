@@ -121,7 +121,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     calibrate.set_defaults(handler=run_calibrate_command)
 
 
-def _settings(arguments: argparse.Namespace, duration_s: float | None = None, **changes):
+def settings_from_arguments(arguments: argparse.Namespace, duration_s: float | None = None, **changes):
+    """The evaluation settings the common options ask for (--track, --delay-ms, --noise ...), checked."""
     from efclab.simulate.evaluation_settings import read_track_settings, settings_for
 
     delay_ms = check_range(getattr(arguments, "delay_ms", 0.0), "--delay-ms", 0.0, MAXIMUM_DELAY_MS, "ms")
@@ -181,7 +182,7 @@ def run_evaluate_command(arguments: argparse.Namespace) -> int:
     check_condition(arguments.profile, arguments.speed)
     check_range(arguments.duration, "--duration", 0.0, MAXIMUM_DURATION_S, "s", low_open=True)
     seed = _seed(arguments.seed)
-    settings = _settings(arguments, arguments.duration)
+    settings = settings_from_arguments(arguments, arguments.duration)
     damper = load_damper(arguments.damper)
     evaluated = names if "soft" in names else ("soft", *names)
     with progress_bar("evaluate", unit="run", quiet=arguments.json) as progress:
@@ -242,7 +243,7 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
     seed = _seed(arguments.seed)
     out = Path(arguments.out)
     check_output_folder(out / "compare", "--out")
-    base = _settings(arguments)
+    base = settings_from_arguments(arguments)
     settings = (CompareSettings.quick if arguments.quick else CompareSettings.paper)(seed, names, base)
     check_range(arguments.table_seeds, "--table-seeds", 0, MAXIMUM_TABLE_SEEDS)
     settings = dataclasses.replace(
@@ -300,7 +301,7 @@ def run_calibrate_command(arguments: argparse.Namespace) -> int:
     seeds = 8 if arguments.seeds is None else arguments.seeds
     check_range(seeds, "--seeds", 1, MAXIMUM_CALIBRATION_SEEDS)
     out = check_output_file(arguments.out, "--out")
-    settings = _settings(arguments)
+    settings = settings_from_arguments(arguments)
     load_damper(arguments.damper)  # checks the file before the runs
     # the file, not the model: the calibration records the damper file and its sha256
     calibration = calibrate_track(arguments.target, range(seeds), damper=arguments.damper, settings=settings)
@@ -333,7 +334,7 @@ def _run_index_calibration(arguments: argparse.Namespace) -> int:
     if arguments.workers is not None:
         check_range(arguments.workers, "--workers", 1, 64)
     out = check_output_file(arguments.out, "--out")
-    settings = _settings(arguments)
+    settings = settings_from_arguments(arguments)
     load_damper(arguments.damper)
     with open_executor(arguments.workers) as executor:
         result = calibrate_soft_indices(

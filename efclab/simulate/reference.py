@@ -18,7 +18,7 @@ import numpy as np
 from efclab.backend import NUMPY, rk4_steps
 from efclab.errors import InputError, SimulationDivergedError
 from efclab.models.damper.base import Demand, Measurement
-from efclab.simulate.closed_loop import MEASUREMENT_CHANNELS, ClosedLoop, _result, _with_parameters
+from efclab.simulate.closed_loop import MEASUREMENT_CHANNELS, ClosedLoop, _with_parameters, simulation_result
 from efclab.simulate.result import SimulationResult
 
 
@@ -210,4 +210,4 @@ def simulate_reference(
                 f"closed-loop state non-finite or beyond {loop.settings.state_limit} (SI) (reference simulator)",
                 time_s=(k + 1) * dt,
             )
-    return _result(loop, states, outputs, state_vector(), parameter_vector, f"reference-{integrator}")
+    return simulation_result(loop, states, outputs, state_vector(), parameter_vector, f"reference-{integrator}")
