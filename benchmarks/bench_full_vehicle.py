@@ -14,7 +14,7 @@ Prints, measured in this one run on one core (CPU time of the process beside wal
 
 The closed loop is the evaluation's (efclab.simulate.loop_cache, full_vehicle_runs): the calibrated random track
 (seed 0), the 30 Hz Butterworth sensing chain, 1 ms control step, the identified MR damper (``--damper FILE`` for
-another). ``--smallest`` runs it all in a few seconds (2 s runs, one condition, one strategy: a smoke test).
+another). ``--smallest`` runs it all in a few seconds (soft only, 2 s timed, one condition: a smoke test).
 
     python benchmarks/bench_full_vehicle.py [--smallest] [--damper FILE] [--repeats 5] [--skip-accuracy]
 """
@@ -44,17 +44,17 @@ SWITCHING = ("add", "shadd")
 INTEGRATORS = ("rk4", "exponential")
 
 
-def speed(damper, simulated_s: float, repeats: int, reference_s: float) -> None:
+def speed(damper, simulated_s: float, repeats: int, reference_s: float, strategy: str = "efc") -> None:
     """Time one EFC run with each integrator (runs interleaved, best of ``repeats``); RK4 against NumPy."""
     base = dataclasses.replace(
         evaluation_settings.EvaluationSettings(), duration_s=max(simulated_s, 5.0), lead_in_s=0.0, fade_in_s=0.0
     )
-    print(f"damper: {type(damper).__name__}; condition LM 80 km/h, EFC on both bogies, {simulated_s:g} s simulated")
+    print(f"damper: {type(damper).__name__}; LM 80 km/h, {strategy} on both bogies, {simulated_s:g} s simulated")
     loops = {}
     for integrator in INTEGRATORS:
         settings = dataclasses.replace(base, integrator=integrator)
         started = time.perf_counter()
-        compiled = loop_cache.compiled_condition("lm", 80.0, "efc", damper, settings)
+        compiled = loop_cache.compiled_condition("lm", 80.0, strategy, damper, settings)
         build_s = time.perf_counter() - started
         track = conditions.condition_track_inputs(compiled.vehicle, 0, settings).values
         loops[integrator] = (compiled, track[: round(simulated_s / settings.control_step_s) + 1], build_s)
@@ -199,9 +199,9 @@ def main() -> None:
     damper = damper_choice.load_damper(arguments.damper)
     print(f"machine load average (1 min) at the start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     if arguments.smallest:
-        speed(damper, 2.0, 1, 0.05)
+        speed(damper, 2.0, 1, 0.05, strategy="soft")  # its loops serve the accuracy check too
         run_settings = evaluation_settings.EvaluationSettings(duration_s=5.0, lead_in_s=1.0, fade_in_s=1.0)
-        condition_list, strategies = (("lm", 80.0),), ("add",)
+        condition_list, strategies = (("lm", 80.0),), ("soft",)
     else:
         speed(damper, 20.0, arguments.repeats, 2.0)
         operations(damper)
