@@ -382,20 +382,12 @@ def plant_loop(profile: str, speed_km_per_h: float, damper: DamperModel, setting
     speeds and profiles (:meth:`ClosedLoop.with_vehicle`), as the evaluation's own loop cache does.
     """
     from efclab.simulate.closed_loop import ClosedLoop
-    from efclab.simulate.conditions import SUBSTEP_DEFLECTION_RATE_M_PER_S, condition_vehicle, stable_substeps
+    from efclab.simulate.conditions import condition_vehicle
     from efclab.simulate.damper_choice import damper_key
+    from efclab.simulate.loop_cache import condition_substeps
 
     vehicle = condition_vehicle(profile, float(speed_km_per_h))
-    substeps = substeps or settings.substeps
-    if substeps is None:
-        substeps = stable_substeps(
-            profile,
-            speed_km_per_h,
-            damper,
-            settings.control_step_s,
-            SUBSTEP_DEFLECTION_RATE_M_PER_S,
-            settings.integrator,
-        )
+    substeps = substeps or condition_substeps(profile, speed_km_per_h, damper, settings)
     structure = (damper_key(damper), substeps, settings.structure_key())
     template = _PLANT_LOOPS.get(structure)
     if template is not None:

@@ -58,6 +58,14 @@ def strategy_for(name: str, settings: EvaluationSettings):
     return make_strategy(name)
 
 
+def condition_substeps(profile: str, speed_km_per_h: float, damper: DamperModel, settings: EvaluationSettings) -> int:
+    """Integration substeps per control step of a condition: the settings' own, else the stable rule's at the
+    evaluations' design deflection rate (each run is then checked against its own peak)."""
+    return settings.substeps or stable_substeps(
+        profile, speed_km_per_h, damper, settings.control_step_s, SUBSTEP_DEFLECTION_RATE_M_PER_S, settings.integrator
+    )
+
+
 def compiled_condition(
     profile: str, speed_km_per_h: float, strategy_name: str, damper: DamperModel, settings: EvaluationSettings
 ) -> _CompiledCondition:
@@ -66,14 +74,7 @@ def compiled_condition(
     The loops of one strategy, damper and settings share one symbolic step and one compiled library across
     speeds and wheel profiles (the vehicle's matrices are inputs of the code): only the first is built.
     """
-    substeps = settings.substeps or stable_substeps(
-        profile,
-        speed_km_per_h,
-        damper,
-        settings.control_step_s,
-        SUBSTEP_DEFLECTION_RATE_M_PER_S,
-        settings.integrator,
-    )
+    substeps = condition_substeps(profile, speed_km_per_h, damper, settings)
     return _condition(
         profile,
         float(speed_km_per_h),
