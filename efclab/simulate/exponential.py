@@ -143,4 +143,11 @@ def discretise(vehicle: LinearVehicle, step_s: float, substeps: int) -> VehicleD
     )
 
 
-__all__ = ["VehicleDiscretisation", "discretise", "first_order_hold", "polynomial_hold", "quadratic_hold", "state_space"]
+__all__ = [
+    "VehicleDiscretisation",
+    "discretise",
+    "first_order_hold",
+    "polynomial_hold",
+    "quadratic_hold",
+    "state_space",
+]
