@@ -60,9 +60,9 @@ def speed_varying_loop(
 
     ``minimum_speed_km_per_h``: the lowest speed the runs reach; the creep damping stiffens the equations as the
     speed falls (fastest eigenvalue about 1.8e4/v 1/s), so the RK4 substeps follow from it and from the damper at
-    the evaluation's deflection rate (:func:`efclab.simulate.conditions.stable_substeps`; 4 at 10 km/h);
-    :func:`simulate_speed_profile` checks each run against its peak deflection rate and reruns it with more
-    substeps if needed. ``maximum_delay_steps``: None for no delay line, else the length of the
+    the evaluation's deflection rate (:func:`efclab.simulate.conditions.stable_substeps`; 3 at 10 km/h with the
+    MR damper); :func:`simulate_speed_profile` checks each run against its peak deflection rate and reruns it with
+    more substeps if needed. ``maximum_delay_steps``: None for no delay line, else the length of the
     :class:`VariableDelaySensing` line.
 
     The integrator is RK4 whatever ``settings.integrator`` says: here the creep damping, the stiff part that the
