@@ -60,7 +60,7 @@ def render_pareto(pareto: dict, pages: PageCollector, grid_log=None) -> None:
     if bound:
         subtitle += f"; the L_tos optimum lies on the bound of {', '.join(bound)}"
     figure = pages.new_page("Tuning: the trade-off (Pareto front of W_tos, J_tos, D_tos)", subtitle)
-    axes, table_axes = figure.subplots(1, 2, width_ratios=[1.6, 1.0])
+    axes, table_axes = figure.subplots(1, 2, width_ratios=[1.15, 1.25])
     colour_range = {"vmin": float(front["D_tos"].min()), "vmax": float(front["D_tos"].max())}
     if log is not None and len(log):
         axes.scatter(log["W_tos"], log["J_tos"], c=log["D_tos"], s=8, alpha=0.25, cmap="viridis", **colour_range)
@@ -117,16 +117,16 @@ def render_pareto(pareto: dict, pages: PageCollector, grid_log=None) -> None:
                 name,
                 f"{row['c_sky_Ns_per_m'] / 1e3:.1f}",
                 f"{row['alpha']:.2f}",
-                f"{row['beta']:.3g}",
+                f"{row['beta']:.0f}" if row["beta"] >= 10 else f"{row['beta']:.2f}",
                 *(f"{row[key]:.3f}" for key in (*OBJECTIVES, "L_tos")),
             ]
         )
     draw_table(
         table_axes,
         Table(
-            columns=["point", "c_sky / kN s m⁻¹", "α / –", "β / s m⁻¹", "W_tos", "J_tos", "D_tos", "L_tos"],
+            columns=["point", "c_sky\nkN s m⁻¹", "α\n–", "β\ns m⁻¹", "W_tos", "J_tos", "D_tos", "L_tos"],
             rows=rows,
-            column_weights=[1.6, 1.1, 0.7, 0.8, 0.8, 0.8, 0.8, 0.8],
+            column_weights=[1.7, 0.9, 0.7, 0.7, 0.8, 0.8, 0.8, 0.8],
             caption="Choices on the front",
         ),
         font_size=7.5,
