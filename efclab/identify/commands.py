@@ -44,10 +44,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "choice of auto on the shipped data",
     )
     identify.add_argument(
-        "--selection-from",
+        "--hysteresis-from",
         metavar="damper.json",
-        help="with --model auto: take the model and its cross-validation table from this damper file (made by "
-        "--model auto on the same sine tests, checked by their sha256) instead of cross-validating again",
+        help="take the hysteresis (law, fit record, model choice and its cross-validation table) from this damper "
+        "file, made on the same sine tests (checked by their sha256), and fit only the lag",
     )
     identify.add_argument("--starts", type=int, default=2, help="starts of the Bouc-Wen fit (default 2)")
     identify.add_argument(
@@ -139,7 +139,8 @@ def _identify(arguments: argparse.Namespace) -> int:
     check_seed(arguments.seed)
     if arguments.warm_up_s is not None and not (math.isfinite(arguments.warm_up_s) and arguments.warm_up_s >= 0):
         raise InputError("--warm-up-s must be >= 0")
-    model = arguments.model or DEFAULT_MODEL
+    # with --hysteresis-from the model is the file's (recorded in model_selection); "auto" stands for it here
+    model = arguments.model or ("auto" if arguments.hysteresis_from else DEFAULT_MODEL)
     if model != "auto" and model not in MODEL_FAMILY:
         raise InputError(f"--model {model}: unknown (expected auto or one of {', '.join(MODEL_FAMILY)})")
     workers = available_cpus() if arguments.workers is None else arguments.workers
@@ -162,8 +163,8 @@ def _identify(arguments: argparse.Namespace) -> int:
             f"identify: the sine tests are all at {', '.join(f'{c:g} A' for c in currents) or 'a varying current'}; "
             "the current law and the inverse table need sine tests at two currents at least"
         )
-    if arguments.selection_from and model != "auto":
-        raise InputError("--selection-from goes with --model auto")
+    if arguments.hysteresis_from and arguments.model:
+        raise InputError("--hysteresis-from takes the model from its file: give no --model")
     settings = IdentificationSettings(
         model=model,
         hysteresis=HysteresisFitSettings(
@@ -179,7 +180,7 @@ def _identify(arguments: argparse.Namespace) -> int:
         settings,
         command="efclab identify",
         workers=workers,
-        selection_from=arguments.selection_from,
+        hysteresis_from=arguments.hysteresis_from,
     )
     result.write(output)
     if arguments.plots:

@@ -132,7 +132,7 @@ class CandidateFit:
     fit_percent: tuple[float, ...]  # per step test
     rmse_N: tuple[float, ...]
     cost: float
-    seconds: float
+    seconds: float  # wall time (reported, not saved: same inputs, same bytes)
     starts: int
 
     @property
@@ -147,7 +147,6 @@ class CandidateFit:
             "rmse_N": list(self.rmse_N),
             "worst_fit_percent": self.worst_fit_percent,
             "cost": self.cost,
-            "seconds": self.seconds,
             "starts": self.starts,
         }
 

@@ -128,12 +128,14 @@ def fit_hysteresis(
     rng: np.random.Generator | None = None,
     validation_tests: Sequence[DamperTest] = (),
     executor: Executor | None = None,
+    uncertainty: bool = True,
 ) -> HysteresisFitResult:
     """Fit the law jointly to sine tests (constant current each); score them and the validation tests.
 
     Parameters
     ----------
     executor : runs the starts (one task each); None: in this process, one after the other
+    uncertainty : compute the standard errors (the cross-validation's fits do without them)
 
     Raises
     ------
@@ -163,7 +165,7 @@ def fit_hysteresis(
     model = law_model(law)
     figures = [score_model(model, test, True, settings.warm_up_s) for test in tests]
     figures += [score_model(model, test, False, settings.warm_up_s) for test in validation_tests]
-    physical, warnings = standard_errors(problem, best.theta, best.variables)
+    physical, warnings = standard_errors(problem, best.theta, best.variables) if uncertainty else ([], [])
     return HysteresisFitResult(
         law=law,
         settings=settings,

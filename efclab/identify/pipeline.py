@@ -39,7 +39,7 @@ from efclab.identify.measurements import DamperTest, read_test_csv
 from efclab.identify.multistart import HysteresisFitResult, fit_hysteresis
 from efclab.identify.parameterisation import HysteresisFitSettings, model_settings
 from efclab.identify.scoring import TestFit, first_scored_sample, model_measurement, score_model
-from efclab.identify.selection import select_model, selection_from_file, selection_given
+from efclab.identify.selection import select_model, selection_given
 from efclab.identify.synthetic_tests import PAPER_LAG
 from efclab.models.damper.mr_damper import (
     DAMPER_FILE_FORMAT,
@@ -57,7 +57,7 @@ STEP_FOLDER = "mr-damper-step"
 SHIPPED_SINE_PATTERN = "*mm*Hz*.csv"
 # The model ``identify`` fits when none is named: the choice of ``--model auto`` on the shipped data
 # (docs/identify.md, the cross-validation table; data/damper/mr_damper.json records it).
-DEFAULT_MODEL = "eq34-thinning"
+DEFAULT_MODEL = "eq34"
 PHYSICS_CURRENTS_A = (0.0, 0.25, 0.3, 0.5, 0.7, 0.75, 1.0)
 
 
@@ -120,7 +120,7 @@ class IdentificationResult:
     """The identified damper and every figure behind it."""
 
     model: MRDamperModel
-    hysteresis: HysteresisFitResult
+    hysteresis: HysteresisFitResult | RecordedHysteresis
     lag: LagFitResult | None
     validation: tuple[TestFit, ...]
     physics: dict[str, Any]
@@ -247,7 +247,7 @@ def identify_damper(
     settings: IdentificationSettings | None = None,
     command: str = "efclab identify",
     workers: int = 1,
-    selection_from: str | os.PathLike[str] | None = None,
+    hysteresis_from: str | os.PathLike[str] | None = None,
 ) -> IdentificationResult:
     """Identify the damper from sine tests (fitted), step tests (lag) and held-out tests (validation).
 
@@ -255,7 +255,9 @@ def identify_damper(
     lag. Every file is read and validated before any fitting starts. With ``settings.model == "auto"`` the model
     is first chosen by leave-one-series-out cross-validation over the fitted series
     (:mod:`efclab.identify.selection`). ``workers`` processes run the starts and the cross-validation's fits
-    (:func:`efclab.parallel.open_executor`; the result does not depend on it).
+    (:func:`efclab.parallel.open_executor`; the result does not depend on it). ``hysteresis_from``: take the
+    hysteresis (law, fit record and model choice) from an earlier damper file made on the same sine tests (their
+    sha256 checked) and fit only the lag -- what the same fit would give again, without its cost.
     """
     from efclab.parallel import open_executor
 
@@ -281,8 +283,8 @@ def identify_damper(
     began = time.perf_counter()
     with contextlib.ExitStack() as stack:
         executor = stack.enter_context(open_executor(workers)) if workers > 1 else None
-        if settings.model == "auto" and selection_from is not None:
-            selection = selection_from_file(str(selection_from), [str(p) for p in fit_paths])
+        if hysteresis_from is not None:
+            hysteresis, selection = recorded_hysteresis(str(hysteresis_from), [str(p) for p in fit_paths])
             model_name = selection["chosen"]
         elif settings.model == "auto":
             LOGGER.info("cross-validating the model family on %d tests", len(fit_tests))
@@ -293,18 +295,20 @@ def identify_damper(
         else:
             model_name = settings.model
             selection = selection_given(model_name)
-        hysteresis_settings = model_settings(model_name, settings.hysteresis)
-        rng = np.random.default_rng(settings.seed)
-        LOGGER.info("hysteresis fit (%s) on %d tests (%d held out)", model_name, len(fit_tests), len(validation_tests))
-        began_fit = time.perf_counter()
-        hysteresis = fit_hysteresis(fit_tests, hysteresis_settings, rng, validation_tests, executor=executor)
-        seconds["hysteresis_fit"] = time.perf_counter() - began_fit
+        if hysteresis_from is None:
+            hysteresis_settings = model_settings(model_name, settings.hysteresis)
+            rng = np.random.default_rng(settings.seed)
+            LOGGER.info("hysteresis fit (%s) on %d tests", model_name, len(fit_tests))
+            began_fit = time.perf_counter()
+            hysteresis = fit_hysteresis(fit_tests, hysteresis_settings, rng, validation_tests, executor=executor)
+            seconds["hysteresis_fit"] = time.perf_counter() - began_fit
     began_lag = time.perf_counter()
     lag_result = None
     lag = PAPER_LAG
     if step_tests:
         LOGGER.info("lag fit on %d step tests", len(step_tests))
-        lag_result = fit_lag(hysteresis.law, step_tests, settings.lag, rng)
+        # its own stream of the seed: the lag's starts do not depend on how the hysteresis was obtained
+        lag_result = fit_lag(hysteresis.law, step_tests, settings.lag, np.random.default_rng([settings.seed, 1]))
         lag = lag_result.lag
     seconds["lag_fit"] = time.perf_counter() - began_lag
     began_rest = time.perf_counter()
@@ -328,11 +332,49 @@ def identify_damper(
         fit_tests=tuple(fit_tests),
         validation_tests=tuple(validation_tests),
         step_tests=tuple(step_tests),
-        input_files=tuple(str(p) for p in [*fit_paths, *validation_paths, *step_paths]),
+        input_files=tuple(
+            str(p)
+            for p in [*fit_paths, *validation_paths, *step_paths, *([hysteresis_from] if hysteresis_from else [])]
+        ),
         command=command,
         selection=selection,
         seconds=seconds,
     )
+
+
+@dataclass(frozen=True)
+class RecordedHysteresis:
+    """The hysteresis fit of an earlier damper file, as the damper document needs it (law, parameters, record)."""
+
+    law: Any
+    physical_parameters: tuple[dict[str, Any], ...]
+    record: dict[str, Any]
+
+    def to_json(self) -> dict[str, Any]:
+        return self.record
+
+
+def recorded_hysteresis(path: str, sine_files: Sequence[str]) -> tuple[RecordedHysteresis, dict[str, Any]]:
+    """(hysteresis, model selection) of a damper file made on the same sine tests (``--hysteresis-from``).
+
+    Raises
+    ------
+    InputError : not a damper file, or its sine tests differ (by sha256) from ``sine_files``
+    """
+    from efclab.fileio import read_json_file, sha256_of_file
+    from efclab.models.damper.mr_damper import model_from_json
+
+    document = read_json_file(path, "damper file")
+    law = model_from_json(document, path).law
+    record, selection = document.get("hysteresis_fit"), document.get("model_selection")
+    if not isinstance(record, dict) or not isinstance(selection, dict) or "chosen" not in selection:
+        raise InputError(f"{path}: lacks 'hysteresis_fit' or 'model_selection' (not written by this efclab identify)")
+    recorded = {e.get("sha256") for e in (document.get("manifest") or {}).get("inputs", []) if isinstance(e, dict)}
+    for file in sine_files:
+        if sha256_of_file(Path(file)) not in recorded:
+            raise InputError(f"{path}: its hysteresis was not fitted on {file} (sha256 differs or absent)")
+    parameters = tuple({"name": name, **entry} for name, entry in (document.get("parameters") or {}).items())
+    return RecordedHysteresis(law, parameters, record), {**selection, "hysteresis_from": Path(path).name}
 
 
 def prepare_check(test: DamperTest, warm_up_s: float | None) -> None:

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from efclab.fileio import atomic_path
-from efclab.identify.pipeline import IdentificationResult, series_of
-from efclab.identify.validate import model_measurement
+from efclab.identify.pipeline import IdentificationResult
+from efclab.identify.scoring import model_measurement, series_of
 
 
 def _save(figure, path: Path) -> Path:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import functools
 import logging
 import math
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -269,6 +270,9 @@ class HysteresisProblem:
             "ipopt.acceptable_obj_change_tol": 1e-6,
             "ipopt.mu_strategy": "adaptive",
         }
+        # IPOPT's linear solver runs on CasADi's OpenBLAS, loaded with the plugin: one thread here as in a capped
+        # worker (efclab.parallel), so a start gives the same bytes wherever it runs (the KKT systems are small)
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
         self.solver = casadi.nlpsol("bouc_wen_fit", "ipopt", nlp, options)
 
     def initial_variables(self, theta: np.ndarray) -> np.ndarray:

@@ -95,10 +95,13 @@ def sine_frequency_Hz(test: DamperTest) -> float:
         if math.isfinite(value) and value > 0:
             return value
         raise InputError(f"{test.source or test.name}: '# frequency_Hz: {text}' must be positive")
+    # for X sin(wt): RMS(v) = w RMS(x - mean x), whatever the number of cycles (a spectral peak is only as fine as
+    # 1/duration, 1 % for a test of 100 cycles but 100 % for one of one)
     displacement = test.displacement_m - np.mean(test.displacement_m)
-    spectrum = np.abs(np.fft.rfft(displacement))
-    frequencies = np.fft.rfftfreq(displacement.size, test.sample_time_s)
-    return float(frequencies[1 + int(np.argmax(spectrum[1:]))])
+    spread = float(np.sqrt(np.mean(displacement**2)))
+    if spread == 0.0:
+        raise InputError(f"{test.source or test.name}: the piston does not move (no sine period)")
+    return float(np.sqrt(np.mean(test.velocity_m_per_s**2)) / (2.0 * math.pi * spread))
 
 
 def warm_up(test: DamperTest, warm_up_s: float | None = None) -> tuple[float, str]:
@@ -107,7 +110,7 @@ def warm_up(test: DamperTest, warm_up_s: float | None = None) -> tuple[float, st
         return float(warm_up_s), f"{warm_up_s:g} s as given"
     if test.constant_current:
         frequency = sine_frequency_Hz(test)
-        return 1.0 / frequency, f"one period of the {frequency:g} Hz sine"
+        return 1.0 / frequency, f"one period of the {frequency:.3g} Hz sine"
     speed = np.abs(test.velocity_m_per_s)
     first = int(np.argmax(speed >= START_UP_FRACTION * speed.max()))
     return float(test.time_s[first] - test.time_s[0]), f"start-up stroke (|v| to {START_UP_FRACTION:.0%} of its peak)"
@@ -156,7 +159,7 @@ def first_scored_sample(test: DamperTest, warm_up_s: float | None = None) -> tup
     if test.sample_count - first < MINIMUM_SCORED_SAMPLES:
         raise InputError(
             f"{test.source or test.name}: {test.sample_count} samples, shorter than its warm-up ({description}, "
-            f"{seconds:g} s) plus {MINIMUM_SCORED_SAMPLES} samples"
+            f"{seconds:.3g} s) plus {MINIMUM_SCORED_SAMPLES} samples"
         )
     return first, seconds, description
 

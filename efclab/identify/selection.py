@@ -137,7 +137,7 @@ def _fold_task(
     """Fit one candidate on the training series and score it on the held-out one (a task for any executor)."""
     began = time.perf_counter()
     settings = dataclasses.replace(model_settings(model, base), starts=CROSS_VALIDATION_STARTS)
-    result = fit_hysteresis(training, settings, np.random.default_rng(seed), held_out)
+    result = fit_hysteresis(training, settings, np.random.default_rng(seed), held_out, uncertainty=False)
     return FoldResult(
         model=model,
         trained_on=tuple(sorted({series_of(t) for t in training})),
@@ -201,34 +201,6 @@ def select_model(
             fold.score,
         )
     return ModelSelection(chosen=choose(folds), folds=tuple(folds), seconds=time.perf_counter() - began)
-
-
-def selection_from_file(path: str, sine_files: Sequence[str]) -> dict[str, Any]:
-    """The ``model_selection`` of an earlier damper file made by ``--model auto`` on the same sine tests.
-
-    Raises
-    ------
-    InputError : not such a file, or its sine tests differ (by sha256) from ``sine_files``
-    """
-    from pathlib import Path
-
-    from efclab.fileio import read_json_file, sha256_of_file
-
-    document = read_json_file(path, "damper file")
-    record = document.get("model_selection") if isinstance(document, dict) else None
-    if (
-        not isinstance(record, dict)
-        or record.get("by") != "cross-validation"
-        or record.get("chosen") not in MODEL_FAMILY
-    ):
-        raise InputError(f"{path}: no cross-validated model_selection (made by --model auto) in this damper file")
-    recorded = {
-        entry.get("sha256") for entry in (document.get("manifest") or {}).get("inputs", []) if isinstance(entry, dict)
-    }
-    missing = [str(f) for f in sine_files if sha256_of_file(Path(f)) not in recorded]
-    if missing:
-        raise InputError(f"{path}: its cross-validation was not made on {missing[0]} (sha256 differs or absent)")
-    return {**record, "from_file": Path(path).name}
 
 
 def selection_given(model: str) -> dict[str, Any]:

@@ -103,8 +103,8 @@ def standard_errors(
             }
         )
     warnings = []
-    standard = np.sqrt(np.diag(covariance_theta))
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"):  # NaN for parameters at a bound
+        standard = np.sqrt(np.diag(covariance_theta))
         correlation = covariance_theta / np.outer(standard, standard)
     for a in range(count):
         for b in range(a + 1, count):

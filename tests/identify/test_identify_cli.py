@@ -19,14 +19,16 @@ STEP = data_directory() / "mr-damper-step"
 
 
 def test_shipped_damper_meets_the_fit_targets_on_the_shipped_tests():
-    """Issue 3: fit >= 95 % on every 10 mm 1 Hz test fitted jointly over all five currents."""
+    """The shipped damper is fitted on both sine series (issue 10): >= 90 % on every shipped sine test, RMSE under
+    8 % of the test's peak force (measured: 2.6-7.2 %). Session 3's >= 95 % held for a fit of the 10 mm 1 Hz
+    series alone; how well the model predicts a series it was not fitted on is the cross-validation table."""
     from efclab.identify.measurements import read_test_csv
 
     damper = load_damper_file(default_damper_file())
-    figures = validate_damper(damper, [read_test_csv(p) for p in sorted(SINE.glob("10mm1Hz*.csv"))])
-    assert len(figures) == 5 and all(f.fit_percent >= 95.0 for f in figures)
-    # the source's own published model reaches 88-93 % on the same data
-    assert all(f.rmse_N < 0.05 * 1460 for f in figures)
+    tests = [read_test_csv(p) for p in sorted(SINE.glob("*mm*Hz*.csv"))]
+    figures = validate_damper(damper, tests)
+    assert len(figures) == 10 and all(f.fit_percent >= 90.0 for f in figures)
+    assert all(f.rmse_N < 0.08 * np.max(np.abs(t.force_N)) for f, t in zip(figures, tests, strict=True))
 
 
 def test_validate_prints_json_that_agrees_with_the_damper_file(capsys):
@@ -83,7 +85,7 @@ def test_validate_refuses_a_test_shorter_than_its_warm_up(tmp_path, capsys):
     short = _write_rows(tmp_path / "short.csv", _sine_rows(1010))  # 1 Hz: one period is 1000 samples
     assert main(["validate", damper, short]) == 2
     printed = capsys.readouterr().err.strip()
-    assert "\n" not in printed and "shorter than its warm-up (one period of the 1 Hz sine, 1 s) plus 20" in printed
+    assert "\n" not in printed and "1010 samples, shorter than its warm-up (one period of the 1.01 Hz sine" in printed
     fast = _write_rows(tmp_path / "fast.csv", _sine_rows(1000, frequency_Hz=4.0))
     assert main(["validate", damper, fast, "--json"]) == 0
     row = json.loads(capsys.readouterr().out)["tests"][0]
@@ -123,6 +125,13 @@ def test_identify_end_to_end_on_synthetic_tests(tmp_path, capsys):
     arguments[arguments.index("--workers") + 1] = "2"
     assert main(arguments) == 0
     assert again.read_bytes() == output.read_bytes()
+    # the hysteresis taken from that file, only the lag fitted: the same model
+    reused = tmp_path / "reused.json"
+    reuse = ["identify", *paths, "--validate", *held_out, "--step", *steps, "--out", str(reused)]
+    assert main([*reuse, "--hysteresis-from", str(output), "--workers", "1"]) == 0
+    recorded = json.loads(reused.read_text(encoding="utf-8"))
+    assert recorded["model"] == json.loads(output.read_text(encoding="utf-8"))["model"]
+    assert recorded["model_selection"]["hysteresis_from"] == "damper.json"
     damper = load_damper_file(output)
     document = json.loads(output.read_text(encoding="utf-8"))
     held = next(row for row in document["validation"] if row["test"] == "5mm3Hz0x75A")

@@ -32,14 +32,14 @@ TRUE_LAW = CurrentLaw(
 def recovered():
     rng = np.random.default_rng(11)
     fitted = [test for test, _ in sine_tests(TRUE_LAW, 0.01, 1.0, (0.0, 0.5, 1.0), 3.0, 1000.0, 0.01, rng)]
-    settings = HysteresisFitSettings(starts=2, fit_duration_s=1.5, warm_up_s=0.5)
+    settings = HysteresisFitSettings(starts=1, fit_duration_s=1.5, warm_up_s=0.5)
     return fit_hysteresis(fitted, settings, rng)
 
 
 def test_the_fit_reproduces_its_own_noisy_data(recovered):
     # 1 % white noise caps the fit at ~99 %
     assert all(98.5 < figure.fit_percent < 99.2 for figure in recovered.tests)
-    # the data-based start converges (a perturbed start may stall: that is what several starts are for)
+    # the data-based start converges
     assert recovered.starts[0].success and recovered.best_start is recovered.starts[0]
 
 

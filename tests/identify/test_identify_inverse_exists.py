@@ -9,14 +9,16 @@ and c1. The fit constrains F_y, c0, c1 not to decrease with current and keeps b 
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from efclab.errors import EfclabError
 from efclab.identify.inverse import TABLE_VELOCITIES_M_PER_S, build_inverse_table
 from efclab.identify.parameterisation import MODEL_FAMILY, model_settings
-from efclab.identify.pipeline import IdentificationSettings
+from efclab.identify.pipeline import DEFAULT_MODEL, IdentificationSettings
 from efclab.identify.synthetic_tests import PAPER_LAG
-from efclab.models.damper.mr_damper import CurrentLaw, MRDamperModel
+from efclab.models.damper.mr_damper import CurrentLaw, MRDamperModel, default_damper_file
 
 # The adversarial monotone case: F_y nearly flat, c0 rising far faster than c1 (so c1/(c0e + c1) falls with
 # current), strong shear thinning (v_s = 20 mm/s), the identified z_y ~ 0.09 mm.
@@ -61,4 +63,6 @@ def test_the_run_identifies_with_the_constrained_law():
     settings = IdentificationSettings(seed=1)
     # every model of the family keeps the law monotone, whichever --model auto chooses
     assert all(model_settings(name, settings.hysteresis).monotone for name in MODEL_FAMILY)
-    assert model_settings(settings.model, settings.hysteresis).thinning_degree == 0
+    # the default is the model --model auto chose on the shipped data, as the shipped damper file records
+    document = json.loads(default_damper_file().read_text(encoding="utf-8"))
+    assert document["model_selection"]["chosen"] == settings.model == DEFAULT_MODEL

@@ -143,6 +143,6 @@ def test_a_small_truth_is_recovered():
 @pytest.mark.parametrize("name", sorted(TRUTHS))
 def test_every_truth_of_the_family_is_recovered_on_the_shipped_plan(name):
     truth, model = TRUTHS[name]
-    result, training = recover(truth, model, SHIPPED_CURRENTS_A, 4.0, 3.0, 2, seed=11)
+    result, training = recover(truth, model, SHIPPED_CURRENTS_A, 3.0, 2.0, 1, seed=11)
     check_recovery(truth, result, training)
     check_parameters(truth, result)

@@ -196,7 +196,8 @@ def test_the_general_exponent_at_two_agrees_with_the_exact_form():
     time_s = np.arange(2001) * 1e-3
     x, v = 0.01 * np.sin(2 * np.pi * time_s), 0.01 * 2 * np.pi * np.cos(2 * np.pi * time_s)
     current = np.full(time_s.size, 0.5)
-    exact, _ = simulate_force(MRDamperModel(law=_law_with(), lag=PAPER_LAG, force_scale=1.0), time_s, x, v, current)
+    exact_law = _law_with(n=2.0)
+    exact, _ = simulate_force(MRDamperModel(law=exact_law, lag=PAPER_LAG, force_scale=1.0), time_s, x, v, current)
     law = _law_with(n=2.0 + 1e-9)
     general, _ = simulate_force(MRDamperModel(law=law, lag=PAPER_LAG, force_scale=1.0), time_s, x, v, current)
     np.testing.assert_allclose(general, exact, atol=1e-6 * np.max(np.abs(exact)))
