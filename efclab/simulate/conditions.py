@@ -37,6 +37,12 @@ STABLE_RATE_STEP_PRODUCT = 2.5
 # (up to 0.13 % in Sperling at LM 100 km/h).
 SUBSTEP_DEFLECTION_RATE_M_PER_S = 0.2
 
+# Stability is not accuracy: the evaluations never take fewer than 2 substeps of 0.5 ms. Measured against 12
+# substeps on the 4 conditions x 7 strategies: 2 substeps keep every index of the non-switching strategies within
+# 2e-6 (docs/evaluation.md); 1 substep, which the stability rule allows for a softer identified damper, left SH's
+# track shift force 0.35 % off and ADD / SH-ADD up to 2.2 % (both integrators alike).
+MINIMUM_SUBSTEPS = 2
+
 
 @functools.lru_cache(maxsize=32)
 def vehicle_rate_per_s(profile: str, speed_km_per_h: float) -> float:

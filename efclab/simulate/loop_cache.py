@@ -14,6 +14,7 @@ from efclab.control.sensing import SensingChain
 from efclab.models.damper.base import DamperModel
 from efclab.models.vehicle.full_vehicle import FullVehicle
 from efclab.simulate.conditions import (
+    MINIMUM_SUBSTEPS,
     SUBSTEP_DEFLECTION_RATE_M_PER_S,
     condition_vehicle,
     seed_generators,
@@ -60,9 +61,18 @@ def strategy_for(name: str, settings: EvaluationSettings):
 
 def condition_substeps(profile: str, speed_km_per_h: float, damper: DamperModel, settings: EvaluationSettings) -> int:
     """Integration substeps per control step of a condition: the settings' own, else the stable rule's at the
-    evaluations' design deflection rate (each run is then checked against its own peak)."""
-    return settings.substeps or stable_substeps(
-        profile, speed_km_per_h, damper, settings.control_step_s, SUBSTEP_DEFLECTION_RATE_M_PER_S, settings.integrator
+    evaluations' design deflection rate, at least :data:`MINIMUM_SUBSTEPS` (each run is then checked against its
+    own peak)."""
+    return settings.substeps or max(
+        MINIMUM_SUBSTEPS,
+        stable_substeps(
+            profile,
+            speed_km_per_h,
+            damper,
+            settings.control_step_s,
+            SUBSTEP_DEFLECTION_RATE_M_PER_S,
+            settings.integrator,
+        ),
     )
 
 

@@ -34,11 +34,15 @@ def test_a_run_faster_than_its_substeps_allow_is_rerun_with_more(monkeypatch):
         evaluation_settings.EvaluationSettings(), duration_s=5.0, lead_in_s=1.0, fade_in_s=0.5
     )
     monkeypatch.setattr(loop_cache, "SUBSTEP_DEFLECTION_RATE_M_PER_S", 0.01)
+    monkeypatch.setattr(loop_cache, "MINIMUM_SUBSTEPS", 1)
+    # A tighter stability product than RK4's, so that the rule's choice depends on the deflection rate whatever the
+    # identified damper's stiffness (the mechanism is tested, not one damper file's numbers).
+    monkeypatch.setattr(conditions, "STABLE_RATE_STEP_PRODUCT", 0.5)
     run = full_vehicle_runs.run_evaluation("lm", 100.0, "pdd", seed=1, damper=damper, settings=settings)
     peak = conditions.peak_deflection_rate_m_per_s(run.result)
     first = conditions.stable_substeps("lm", 100.0, damper, 1e-3, 0.01)
     needed = conditions.stable_substeps("lm", 100.0, damper, 1e-3, 1.25 * peak)
-    assert first == 1 and needed > first
+    assert needed > first
     assert run.result.metadata["substeps"] == needed
     fixed = full_vehicle_runs.run_evaluation(
         "lm", 100.0, "pdd", seed=1, damper=damper, settings=dataclasses.replace(settings, substeps=needed)
@@ -47,7 +51,8 @@ def test_a_run_faster_than_its_substeps_allow_is_rerun_with_more(monkeypatch):
 
 
 def test_default_substeps_serve_the_paper_conditions_without_rerun():
-    """At LM 100 km/h (the liveliest LM condition) the default choice holds: 2 substeps, peak below 0.2 m/s."""
+    """At LM 100 km/h (the liveliest LM condition) the default choice holds: 2 substeps (at least
+    MINIMUM_SUBSTEPS), peak below 0.2 m/s."""
     damper = _damper()
     settings = dataclasses.replace(evaluation_settings.EvaluationSettings(), duration_s=6.0, lead_in_s=2.0)
     run = full_vehicle_runs.run_evaluation("lm", 100.0, "pdd", seed=0, damper=damper, settings=settings)

@@ -237,6 +237,9 @@ def test_an_exponential_evaluation_faster_than_its_substeps_is_rerun(monkeypatch
         duration_s=5.0, lead_in_s=1.0, fade_in_s=0.5, integrator="exponential"
     )
     monkeypatch.setattr(loop_cache, "SUBSTEP_DEFLECTION_RATE_M_PER_S", 0.01)
+    monkeypatch.setattr(loop_cache, "MINIMUM_SUBSTEPS", 1)
+    # A tighter stability product than RK4's, so the choice depends on the rate whatever the damper file's stiffness.
+    monkeypatch.setattr(conditions, "STABLE_RATE_STEP_PRODUCT", 0.5)
     run = full_vehicle_runs.run_evaluation("lm", 100.0, "pdd", seed=1, damper=damper, settings=settings)
     peak = conditions.peak_deflection_rate_m_per_s(run.result)
     needed = conditions.stable_substeps("lm", 100.0, damper, 1e-3, 1.25 * peak, "exponential")
