@@ -26,16 +26,19 @@ def check_range(value: float, option: str, low: float, high: float, unit: str = 
     (memory and time), stated where the option is checked."""
     import math
 
+    def text(number: float) -> str:  # integers in full (a seed's bound), other numbers short
+        return str(number) if isinstance(number, int) else f"{number:g}"
+
     unit_text = f" {unit}" if unit else ""
-    valid = f"valid {'(' if low_open else '['}{low:g}, {high:g}]{unit_text}"
+    valid = f"valid {'(' if low_open else '['}{text(low)}, {text(high)}]{unit_text}"
     if not (isinstance(value, int | float) and math.isfinite(value)):
         raise InputError(f"{option} must be a finite number, got {value} ({valid})")
     if low_open and value <= low:
-        raise InputError(f"{option} must be greater than {low:g}{unit_text}, got {value:g} ({valid})")
+        raise InputError(f"{option} must be greater than {text(low)}{unit_text}, got {text(value)} ({valid})")
     if value < low:
-        raise InputError(f"{option} must be at least {low:g}{unit_text}, got {value:g} ({valid})")
+        raise InputError(f"{option} must be at least {text(low)}{unit_text}, got {text(value)} ({valid})")
     if value > high:
-        raise InputError(f"{option} must be at most {high:g}{unit_text}, got {value:g} ({valid})")
+        raise InputError(f"{option} must be at most {text(high)}{unit_text}, got {text(value)} ({valid})")
     return value
 
 

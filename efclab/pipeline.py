@@ -532,8 +532,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_command(arguments: argparse.Namespace) -> int:
+    from efclab.errors import check_seed
     from efclab.fileio import check_output_folder
 
+    check_seed(arguments.seed)
     check_output_folder(arguments.out, "--out")  # before any stage: a read-only --out fails now, not at the end
     try:
         settings = RunSettings(quick=arguments.quick, seed=arguments.seed, progress=not arguments.no_progress)

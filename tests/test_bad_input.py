@@ -58,6 +58,8 @@ for argv in cases:
     changed = sorted(key for key in before.keys() | after.keys() if before.get(key) != after.get(key))
     results.append({"status": status, "stdout": out.getvalue(), "stderr": err.getvalue(), "escaped": escaped,
                     "changed": changed})
+    if status == 143:  # SIGTERM reached this runner (main answered it): stop, as the CLI would
+        sys.exit(143)
 sys.stdout.write(json.dumps(results))
 """
 
@@ -175,8 +177,12 @@ REFUSED = [
     ("export fmu extension", ["export", "efc.toml", "--c-code", "out/c", "--fmu", "out/x.zip"], "'.zip'"),
     ("report out is a folder", ["report", "sweep", "--from", "bad_sweep", "--out", "out"], "is a folder"),
     ("report out extension", ["report", "sweep", "--from", "bad_sweep", "--out", "out/r.png"], "'.png'"),
+    ("evaluate speed 1e-300", ["evaluate", "--profile", "lm", "--speed", "1e-300"], "valid [5, 400] km/h"),
+    ("run seed 1e20", ["run", "--seed", "99999999999999999999", "--out", "out/run"], "valid [0, 4294967295]"),
     ("modes damping 1e12", ["modes", "--damping", "1e12"], "valid [0, 1e+07]"),
-    ("modes speed 1e6", ["modes", "--speed", "1e6"], "valid (0, 400]"),
+    ("modes speed 1e6", ["modes", "--speed", "1e6"], "valid [1, 400]"),
+    ("modes speed 1e-300", ["modes", "--speed", "1e-300"], "valid [1, 400]"),
+    ("linear-response damping 1e300", ["linear-response", "--damping", "1e300", "--out", "out/x.csv"], "1e+07"),
     ("identify seed -1", [*IDENTIFY, "--seed", "-1"], "--seed"),
     ("identify starts 1e5", [*IDENTIFY, "--starts", "100000"], "--starts"),
     ("identify out folder", ["identify", "sine_0A.csv", "--out", "existing_folder.json"], "is a folder"),

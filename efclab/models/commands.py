@@ -12,6 +12,8 @@ from efclab.errors import check_range
 # The linear critical-speed search ends at 400 km/h. Damping beyond 100 times the hard MR setting (about 1e5 N*s/m)
 # makes the secondary suspension rigid: the eigenproblem loses the modes the labels need.
 MAXIMUM_SPEED_KM_PER_H = 400.0
+# The creep damping 2 f22 / v overflows as v -> 0 (a standing vehicle has no creep forces to speak of).
+MINIMUM_SPEED_KM_PER_H = 1.0
 MAXIMUM_DAMPING_NS_PER_M = 1.0e7
 
 
@@ -40,7 +42,7 @@ def run_modes(arguments: argparse.Namespace) -> int:
     from efclab.models.vehicle.full_vehicle import build_full_vehicle, default_parameters, read_full_vehicle_parameters
     from efclab.models.vehicle.modal import critical_speed_m_per_s, vehicle_modes
 
-    check_range(arguments.speed, "--speed", 0.0, MAXIMUM_SPEED_KM_PER_H, "km/h", low_open=True)
+    check_range(arguments.speed, "--speed", MINIMUM_SPEED_KM_PER_H, MAXIMUM_SPEED_KM_PER_H, "km/h")
     if arguments.damping is not None:
         check_range(arguments.damping, "--damping", 0.0, MAXIMUM_DAMPING_NS_PER_M, "N*s/m")
     parameters = read_full_vehicle_parameters(arguments.parameters) if arguments.parameters else default_parameters()

@@ -23,6 +23,7 @@ MAXIMUM_BETAS = 50
 MAXIMUM_WORKERS = 64
 MAXIMUM_SETTLING_TIME_S = 600.0
 MAXIMUM_AMPLITUDE_MM = 100.0
+MAXIMUM_DAMPING_NS_PER_M = 1.0e7
 
 
 def _number_list(text: str, option: str) -> list[float]:
@@ -198,8 +199,8 @@ def run_linear_response_command(arguments: argparse.Namespace) -> int:
     from efclab.simulate.sweep import write_sweep_csv
 
     dampings = _number_list(arguments.damping, "--damping")
-    if any(value <= 0 for value in dampings):
-        raise InputError("--damping: damping coefficients must be positive")
+    for value in dampings:  # beyond 100 times the hard setting the secondary suspension is rigid
+        check_range(value, "--damping", 0.0, MAXIMUM_DAMPING_NS_PER_M, "N*s/m", low_open=True)
     _check_outputs(arguments.out, arguments.plot)
     parameters, damper, input_files = _models(arguments)
     vehicle = half_vehicle(parameters)

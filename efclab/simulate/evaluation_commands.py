@@ -39,6 +39,9 @@ def _seed(value: int) -> int:
 # about 1.5 MB at its peak (measured: 170 MB at 10 s, 300 MB at 100 s), so 600 s stays under 1 GB; the paper's
 # runs are 20 s. The delay study of the paper ends at 100 ms. A seed of the table is 28 simulations.
 MAXIMUM_DURATION_S = 600.0
+# Below walking pace the creep damping 2 f22 / v makes the loop so stiff that its substeps, and the time, grow as
+# 1/v (measured, 5 s of soft on lm: 5 s of CPU at 5 km/h, 10 s at 1 km/h, over 2 minutes at 0.1 km/h).
+MINIMUM_SPEED_KM_PER_H = 5.0
 MAXIMUM_DELAY_MS = 100.0
 MAXIMUM_TABLE_SEEDS = 100
 MAXIMUM_CALIBRATION_SEEDS = 100
@@ -180,6 +183,7 @@ def run_evaluate_command(arguments: argparse.Namespace) -> int:
 
     names = parse_strategies(arguments.strategies)
     check_condition(arguments.profile, arguments.speed)
+    check_range(arguments.speed, "--speed", MINIMUM_SPEED_KM_PER_H, 400.0, "km/h")
     check_range(arguments.duration, "--duration", 0.0, MAXIMUM_DURATION_S, "s", low_open=True)
     seed = _seed(arguments.seed)
     settings = settings_from_arguments(arguments, arguments.duration)
