@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from efclab.metrics.indices import change_against_reference_percent
 from efclab.reports.pages import PageCollector, Section, SectionData, register_section
 from efclab.reports.results import (
     COMPARE_DELAY,
@@ -29,15 +30,15 @@ from efclab.reports.results import (
     check_choices,
     check_range,
     check_unique,
-    read_csv,
     present,
+    read_csv,
 )
 from efclab.reports.sections.compare_statistics import check_strategy_column, load_statistics, render_statistics
 from efclab.reports.style import (
     CONTENT_RECT,
     profile_label,
     sort_strategies,
-    strategy_color,
+    strategy_colour,
     strategy_label,
     strategy_line_style,
 )
@@ -231,9 +232,8 @@ def _value(indices, condition, strategy, column) -> float:
 
 
 def _change(value: float, soft: float) -> str:
-    if not (np.isfinite(value) and np.isfinite(soft)) or soft == 0:
-        return ""
-    return f" ({100.0 * (soft - value) / soft:+.1f} %)".replace("-", "−")
+    change = change_against_reference_percent(value, soft)
+    return "" if not np.isfinite(change) else f" ({change:+.1f} %)".replace("-", "−")
 
 
 def _index_table_page(indices, profile: str, pages: PageCollector) -> None:
@@ -354,12 +354,12 @@ def _comparison_bars_page(indices, pages: PageCollector) -> None:
             for condition in conditions:
                 soft = _value(indices, condition, "soft", name)
                 value = _value(indices, condition, strategy, name)
-                changes.append(100.0 * (soft - value) / soft if soft else np.nan)
+                changes.append(change_against_reference_percent(value, soft))
             axes.bar(
                 positions + (offset - (len(strategies) - 1) / 2) * width,
                 changes,
                 width,
-                color=strategy_color(strategy),
+                color=strategy_colour(strategy),
                 label=strategy_label(strategy),
             )
         axes.axhline(0.0, color="black", linewidth=0.8)
