@@ -1,4 +1,4 @@
-"""The main job, ``efclab run``: identify -> sweep -> compare -> tune -> export -> report, into one results folder.
+"""The main job, ``efclab run``: identify -> sweep -> tune -> compare -> export -> report, into one results folder.
 
 Each stage is a few lines that call the library functions the verbs call (``efclab identify``, ``sweep``,
 ``compare``, ``tune``, ``export``, ``report``) with the run's budgets, and write the files of the results folder
@@ -40,6 +40,8 @@ class Budgets:
     tune_starts : starts of the tuning
     tune_recheck_seeds : fresh irregularity seeds the winner is re-checked on
     grid : whether to evaluate the paper's 15 x 11 grid study
+    table_seeds : irregularity seeds of the compare stage's index tables (means, paired 95 % intervals against
+        soft, rankings marked unresolved where the intervals overlap); 0: the run's seed only
     sweep_strategies : strategies of the sweep (default: all seven)
     """
 
@@ -51,12 +53,16 @@ class Budgets:
     tune_starts: int
     tune_recheck_seeds: int
     grid: bool
+    table_seeds: int
     sweep_strategies: tuple[str, ...] = ("soft", "hard", "sh", "add", "pdd", "shadd", "efc")
 
     def __post_init__(self) -> None:
         if not self.sweep_frequencies_Hz or min(self.sweep_frequencies_Hz) <= 0:
             raise ValueError("Budgets.sweep_frequencies_Hz must be positive frequencies")
-        if self.identify_starts < 0 or self.tune_budget < 1 or self.tune_starts < 1 or self.tune_recheck_seeds < 0:
+        if (
+            min(self.identify_starts, self.tune_recheck_seeds, self.table_seeds) < 0
+            or min(self.tune_budget, self.tune_starts) < 1
+        ):
             raise ValueError("Budgets: budgets and tuning starts must be at least 1, starts and seeds at least 0")
         if not self.sweep_strategies:
             raise ValueError("Budgets.sweep_strategies must name at least one strategy")
@@ -79,6 +85,7 @@ class Budgets:
             "tune_starts": self.tune_starts,
             "tune_recheck_seeds": self.tune_recheck_seeds,
             "grid": self.grid,
+            "table_seeds": self.table_seeds,
         }
 
 
@@ -97,6 +104,7 @@ FULL = Budgets(
     tune_starts=4,
     tune_recheck_seeds=2,
     grid=True,
+    table_seeds=8,
 )
 QUICK = Budgets(
     sweep_frequencies_Hz=_frequencies(0.2, 5.0, 0.2) + (6.0, 7.0, 8.0, 9.0, 10.0),
@@ -107,6 +115,7 @@ QUICK = Budgets(
     tune_starts=2,
     tune_recheck_seeds=0,
     grid=False,
+    table_seeds=3,
 )
 
 
@@ -266,30 +275,6 @@ def stage_sweep(context: RunContext) -> str:
     return detail
 
 
-def stage_compare(context: RunContext) -> str:
-    """``efclab compare`` (``--quick`` in a quick run) -> compare/ (Tables 2-4, Figs. 12, 13, 18, 19)."""
-    from efclab.fileio import data_file
-    from efclab.layout import COMPARE_FOLDER
-    from efclab.parallel import open_executor
-    from efclab.simulate.compare import CompareSettings, run_compare, write_compare
-    from efclab.simulate.damper_choice import load_damper
-
-    settings = (CompareSettings.quick if context.budgets.quick_compare else CompareSettings.paper)(
-        context.settings.seed
-    )
-    damper = load_damper(context.damper_file)
-    context.input_files += [data_file("vehicle", "full_vehicle.toml"), data_file("track", "calibrated_track.toml")]
-    with open_executor(context.workers) as executor:
-        result = run_compare(settings, damper, progress=context.status, executor=executor)
-    write_compare(result, context.directory / COMPARE_FOLDER, figures=False)
-    changes = [
-        f"{row.profile} {row.speed_km_per_h:g} km/h {result.table.change_against_soft(row, 'sperling'):+.1f} %"
-        for row in result.table.rows
-        if row.strategy == "efc"
-    ]
-    return f"{len(result.table.rows)} evaluations; EFC's Sperling below soft: {', '.join(changes)}"
-
-
 def stage_tune(context: RunContext) -> str:
     """``efclab tune`` on both profiles (and ``efclab grid`` in a full run) -> tune/."""
     from efclab.layout import TUNE_CONFIG, TUNE_GRID
@@ -349,6 +334,40 @@ def stage_tune(context: RunContext) -> str:
     )
 
 
+def stage_compare(context: RunContext) -> str:
+    """``efclab compare [--quick] --table-seeds N --controller tuned=tune/efc.toml`` -> compare/ (Tables 2-4 with
+    the run's tuned EFC beside the paper's, paired intervals over the seeds, Figs. 12, 13, 18, 19)."""
+    from efclab.fileio import data_file
+    from efclab.layout import COMPARE_FOLDER
+    from efclab.parallel import open_executor
+    from efclab.simulate.compare import CompareSettings, run_compare, write_compare
+    from efclab.simulate.damper_choice import load_damper
+    from efclab.simulate.tuned_controllers import read_tuned_controller
+
+    settings = (CompareSettings.quick if context.budgets.quick_compare else CompareSettings.paper)(
+        context.settings.seed
+    )
+    tuned = context.outputs.get("controller_config")
+    settings = dataclasses.replace(
+        settings,
+        table_seeds=tuple(range(context.budgets.table_seeds)),
+        controllers=(read_tuned_controller(f"tuned={tuned}"),) if tuned is not None else (),
+    )
+    damper = load_damper(context.damper_file)
+    context.input_files += [data_file("vehicle", "full_vehicle.toml"), data_file("track", "calibrated_track.toml")]
+    with open_executor(context.workers) as executor:
+        result = run_compare(settings, damper, progress=context.status, executor=executor)
+    write_compare(result, context.directory / COMPARE_FOLDER, figures=False)
+    changes = [
+        f"{row.profile} {row.speed_km_per_h:g} km/h {row.strategy} "
+        f"{result.table.change_against_soft(row, 'sperling'):+.1f} %"
+        for row in result.table.rows
+        if row.strategy.startswith("efc")
+    ]
+    seeds = f", {len(settings.table_seeds)} table seeds" if settings.table_seeds else ""
+    return f"{len(result.table.rows)} evaluations{seeds}; Sperling below soft: {', '.join(changes)}"
+
+
 def stage_export(context: RunContext) -> str:
     """``efclab export`` of the tuned config -> tune/c/ (the config tune/efc.toml is written by tune)."""
     from efclab.export.c_code import generate_c_code
@@ -379,8 +398,8 @@ def stage_report(context: RunContext) -> str:
 STAGES: tuple[tuple[str, Callable[[RunContext], str]], ...] = (
     ("identify", stage_identify),
     ("sweep", stage_sweep),
-    ("compare", stage_compare),
     ("tune", stage_tune),
+    ("compare", stage_compare),
     ("export", stage_export),
     ("report", stage_report),
 )

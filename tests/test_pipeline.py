@@ -170,6 +170,8 @@ def test_compare_stage_writes_what_efclab_compare_writes(tmp_path, monkeypatch):
     # stand-in simulation whose front-floor acceleration is a 1 Hz sine of known amplitude per strategy shows the
     # saved spectra, histories and moving Sperling come from those runs, and the ramp and delay study run the
     # paper's strategies (Fig. 12: all but PDD, Fig. 13: the semi-active ones).
+    import dataclasses
+
     import numpy as np
     import pandas as pd
 
@@ -225,6 +227,7 @@ def test_compare_stage_writes_what_efclab_compare_writes(tmp_path, monkeypatch):
 
     monkeypatch.setattr(compare, "speed_ramp", fake_ramp)
     monkeypatch.setattr(compare, "delay_study", fake_delay)
+    monkeypatch.setattr(run_module, "QUICK", dataclasses.replace(QUICK, table_seeds=0))  # the seed tables: real runs
     monkeypatch.setattr(run_module.RunContext, "workers", property(lambda self: 1))
     directory = tmp_path / "results"
     outcome = run_main_job(directory, RunSettings(quick=True, seed=9, progress=False, stages=("compare",)))

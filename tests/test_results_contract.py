@@ -62,7 +62,7 @@ def test_an_interrupted_stage_stays_marked_and_its_files_are_not_drawn(tmp_path,
         run_main_job(directory, RunSettings(quick=True, seed=1, progress=False))
     manifest = _manifest(directory)
     statuses = [(stage["name"], stage["status"]) for stage in manifest["settings"]["stages"]]
-    assert statuses == [("identify", "skipped"), ("sweep", "done"), ("compare", "skipped"), ("tune", "interrupted")]
+    assert statuses == [("identify", "skipped"), ("sweep", "done"), ("tune", "interrupted")]
     assert list(manifest["files"]) == ["sweep/sweep.csv"]
     # The half-written grid is not drawn (nor refused as corrupt): the manifest does not vouch for it.
     summary = build_report(directory, tmp_path / "report.pdf", ["all"])
