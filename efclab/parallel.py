@@ -52,15 +52,13 @@ PARENT_CHECK_INTERVAL_S = 0.5
 UNWIND_S = 0.5
 
 
-def _kill_children() -> None:
+def _kill_children(psutil) -> None:
     """Kill this process's descendants (gcc and its cc1 compiling a loop): they would outlive a stopped worker.
 
-    psutil comes with dask's distributed; without it the task's own clean-up (subprocess.run kills its direct
-    child) still runs.
+    ``psutil`` (it comes with dask's distributed) or None: then only the task's own clean-up runs (subprocess.run
+    kills its direct child).
     """
-    try:
-        import psutil
-    except ImportError:  # pragma: no cover - distributed depends on psutil
+    if psutil is None:  # pragma: no cover
         return
     for child in psutil.Process().children(recursive=True):
         try:
@@ -85,10 +83,19 @@ def start_worker(parent_pid: int) -> None:
     cap_threads()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     terminating = threading.Event()
+    try:  # imported now: not inside the signal handler
+        import psutil
+    except ImportError:  # pragma: no cover - distributed depends on psutil
+        psutil = None
 
     def unwind(signal_number: int, frame: object) -> None:
+        if terminating.is_set():
+            return  # a second SIGTERM while unwinding
         terminating.set()
-        _kill_children()
+        # A stopped worker has nothing to say: the exception may surface anywhere (in an import, the pool's queue),
+        # and its traceback would only bury the parent's one line.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), 2)
+        _kill_children(psutil)
         raise SystemExit(128 + signal_number)
 
     signal.signal(signal.SIGTERM, unwind)

@@ -133,6 +133,9 @@ def work(tmp_path_factory) -> Path:
     write_source_text(root / "one_row" / "5mm3Hz0A.txt", 1)
     write_source_text(root / "three_rows" / "10mm1Hz0A.txt", 3)
     write_source_text(root / "source" / "5mm3Hz0A.txt", 2000)
+    # an ideal damper whose series stiffness was given in N/mm as N/m (x1e6)
+    damper = data_file("damper", "ideal_damper.toml").read_text(encoding="utf-8")
+    (root / "stiff_damper.toml").write_text(damper.replace("value = 20.0e6", "value = 20.0e12"), encoding="utf-8")
     from efclab.export.commands import write_strategy_config
 
     write_strategy_config("efc", str(root / "efc.toml"))
@@ -179,6 +182,7 @@ REFUSED = [
     ("report out extension", ["report", "sweep", "--from", "bad_sweep", "--out", "out/r.png"], "'.png'"),
     ("evaluate speed 1e-300", ["evaluate", "--profile", "lm", "--speed", "1e-300"], "valid [5, 400] km/h"),
     ("run seed 1e20", ["run", "--seed", "99999999999999999999", "--out", "out/run"], "valid [0, 4294967295]"),
+    ("evaluate stiff damper", [*EVALUATE, "--strategies", "soft", "--damper", "stiff_damper.toml"], "substeps"),
     ("modes damping 1e12", ["modes", "--damping", "1e12"], "valid [0, 1e+07]"),
     ("modes speed 1e6", ["modes", "--speed", "1e6"], "valid [1, 400]"),
     ("modes speed 1e-300", ["modes", "--speed", "1e-300"], "valid [1, 400]"),
@@ -262,6 +266,14 @@ def test_refused_in_one_line_with_status_2_and_nothing_written(refused, case, me
     assert len(result["stderr"].splitlines()) == 1, result["stderr"]
     assert message in result["stderr"]
     assert result["changed"] == [], f"{case} changed {result['changed']}"
+
+
+def test_a_diverging_simulation_says_so_with_status_3(work):
+    sweep = ["sweep", "--damper", "stiff_damper.toml", "--strategies", "soft", "--frequencies", "1", "--workers", "1"]
+    (result,) = run_cases(work, [[*sweep, "--settling-time", "1", "--out", "out/s.csv"]])
+    assert result["escaped"] is None and result["status"] == 3, result["stderr"]
+    assert len(result["stderr"].splitlines()) == 1 and "simulation diverged" in result["stderr"]
+    assert "diverged at t = " in result["stderr"] and result["changed"] == []
 
 
 @pytest.fixture(scope="module")

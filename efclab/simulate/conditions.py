@@ -27,6 +27,10 @@ from efclab.simulate.evaluation_settings import EvaluationSettings, TrackSetting
 # RK4 is stable for |lambda|*h < 2.785 on the negative real axis and < 2.62 anywhere in the left half-plane (the
 # smallest radius of its stability region there); 2.5 keeps a margin below both.
 STABLE_RATE_STEP_PRODUCT = 2.5
+# More substeps than this and one run takes hours (the cost grows with them): the shipped dampers need 1-2 at
+# 80 km/h, the MR damper 6 at 5 km/h; an ideal damper of 20e12 N/m series stiffness (N/mm read as N/m) would need
+# half a million.
+MAXIMUM_SUBSTEPS = 64
 
 
 # The evaluations choose their substeps for the damper's stiffness at this deflection rate, and check each run's
@@ -73,7 +77,14 @@ def stable_substeps(
     rate = damper_rate_per_s(damper, deflection_rate_m_per_s)
     if integrator != "exponential":
         rate = max(vehicle_rate_per_s(profile, float(speed_km_per_h)), rate)
-    return max(1, math.ceil(rate * control_step_s / STABLE_RATE_STEP_PRODUCT - 1e-9))
+    substeps = max(1, math.ceil(rate * control_step_s / STABLE_RATE_STEP_PRODUCT - 1e-9))
+    if substeps > MAXIMUM_SUBSTEPS:
+        raise InputError(
+            f"the closed loop would need {substeps} RK4 substeps per {control_step_s * 1e3:g} ms step (at most "
+            f"{MAXIMUM_SUBSTEPS}): its fastest rate, {rate:.3g} 1/s, is beyond a damper or vehicle of this kind "
+            "(a stiffness in the wrong unit?)"
+        )
+    return substeps
 
 
 def peak_deflection_rate_m_per_s(result) -> float:
