@@ -11,6 +11,9 @@ from typing import Any
 from efclab.control.strategies import STRATEGY_NAMES
 
 STRATEGY_ORDER: tuple[str, ...] = STRATEGY_NAMES
+# The strategies the paper tested (it has no PDD) and its semi-active ones (the jerk comparison of its section 6).
+PAPER_STRATEGIES = ("soft", "hard", "sh", "add", "shadd", "efc")
+PAPER_SEMI_ACTIVE = ("sh", "add", "shadd", "efc")
 STRATEGY_LABELS = {
     "soft": "Soft",
     "hard": "Hard",

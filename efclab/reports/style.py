@@ -18,6 +18,7 @@ from efclab.control.catalogue import (  # noqa: F401 - the one home of the strat
     strategy_label,
     strategy_line_style,
 )
+from efclab.figures.compare import PROFILE_LABELS, profile_label  # noqa: F401 - for the sections
 
 # A4 landscape, inches.
 PAGE_SIZE_IN = (11.69, 8.27)
@@ -55,9 +56,3 @@ REPORT_STYLE: dict[str, Any] = {
     "figure.dpi": 100,
     "pdf.compression": 6,
 }
-
-PROFILE_LABELS = {"lm": "LM wheel (λ = 0.1)", "worn": "worn LM wheel (λ = 0.39)"}
-
-
-def profile_label(name: str) -> str:
-    return PROFILE_LABELS.get(name, name)

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from efclab.control.catalogue import PAPER_SEMI_ACTIVE, PAPER_STRATEGIES
 from efclab.metrics.indices import change_against_reference_percent
 from efclab.models.damper.base import DamperModel
 from efclab.simulate.conditions import check_condition
@@ -307,13 +308,6 @@ def run_compare(
         delay=pandas.concat(frames["delay"], ignore_index=True) if frames["delay"] else None,
         seed_table=seeds_frame,
     )
-
-
-# The strategies the paper tested (it has no PDD) and its semi-active ones (the jerk comparison of section 6).
-PAPER_STRATEGIES = ("soft", "hard", "sh", "add", "shadd", "efc")
-
-
-PAPER_SEMI_ACTIVE = ("sh", "add", "shadd", "efc")
 
 
 INDEX_COLUMNS = ("sperling", "jerk_rms_m_per_s3", "deflection_rms_mm", "track_shift_force_max_kN")

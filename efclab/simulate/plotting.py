@@ -6,14 +6,12 @@ atomically.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from efclab.control.catalogue import strategy_colour, strategy_label, strategy_line_style
 from efclab.fileio import atomic_path
 
 
@@ -32,6 +30,15 @@ def _figure(rows: int, columns: int, size_in: tuple[float, float]):
 
     figure = Figure(figsize=size_in, layout="constrained")
     return figure, figure.subplots(rows, columns, squeeze=False)
+
+
+def _blank_figure(size_in: tuple[float, float]):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=size_in)
 
 
 def plot_sweep(frame, path: str | Path) -> None:
@@ -79,129 +86,30 @@ def plot_linear_characteristics(frequency_Hz: np.ndarray, curves: dict[str, tupl
 
 
 def plot_compare(frames: Mapping[str, Any], folder) -> list:
-    """Quick-look PNGs of the compare results (the PDF report draws its own pages from the CSVs)."""
-    from pathlib import Path
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from efclab.fileio import atomic_path
+    """PNGs of the compare results beside their CSVs, each the report's figure (:mod:`efclab.figures.compare`)
+    drawn on its own: changes against soft (Fig. 17), moving Sperling (18b), spectra (19), time histories (18a),
+    speed ramp (12), delay study (13). Returns the written paths."""
+    from efclab.figures import compare
 
     folder = Path(folder)
+    drawings = (
+        ("indices", "indices.png", compare.plot_changes_against_soft, "improvement against soft (Fig. 17)"),
+        ("moving_sperling", "moving_sperling.png", compare.plot_moving_sperling, "moving-window Sperling (Fig. 18b)"),
+        ("spectra", "spectra.png", compare.plot_spectra, "front-floor acceleration spectra (Fig. 19)"),
+        ("time_histories", "time_histories.png", compare.plot_time_histories, "front-floor acceleration (Fig. 18a)"),
+        ("speed_ramp", "speed_ramp.png", compare.plot_speed_ramp, "speed ramp on the 10 m / 4 mm sinusoid (Fig. 12)"),
+        ("delay", "delay.png", compare.plot_delay, "extra control delay (Fig. 13)"),
+    )
     written = []
-
-    def save(figure, name: str) -> None:
-        path = folder / name
-        with atomic_path(path) as temporary:
-            figure.savefig(temporary, format="png", dpi=120)
-        plt.close(figure)
-        written.append(path)
-
-    indices = frames.get("indices")
-    if indices is not None and len(indices):
-        labels = [
-            ("sperling", "lateral Sperling index / –"),
-            ("jerk_rms_m_per_s3", "RMS jerk / m s$^{-3}$"),
-            ("deflection_rms_mm", "RMS deflection / mm"),
-            ("track_shift_force_max_kN", "max. ΣY / kN"),
-        ]
-        conditions = list(dict.fromkeys(zip(indices["profile"], indices["speed_km_per_h"], strict=True)))
-        strategies = list(dict.fromkeys(indices["strategy"]))
-        figure, axes_row = plt.subplots(1, 4, figsize=(16, 4.2))
-        width = 0.8 / max(len(strategies), 1)
-        for axes, (column, label) in zip(axes_row, labels, strict=True):
-            for offset, strategy in enumerate(strategies):
-                values = []
-                for profile, speed in conditions:
-                    row = indices[
-                        (indices["profile"] == profile)
-                        & (indices["speed_km_per_h"] == speed)
-                        & (indices["strategy"] == strategy)
-                    ]
-                    values.append(float(row[column].iloc[0]) if len(row) else np.nan)
-                positions = np.arange(len(conditions)) + (offset - (len(strategies) - 1) / 2) * width
-                axes.bar(positions, values, width, color=strategy_colour(strategy), label=strategy_label(strategy))
-            axes.set_xticks(np.arange(len(conditions)), [f"{p}\n{s:g} km/h" for p, s in conditions])
-            axes.set_ylabel(label)
-        axes_row[0].legend(fontsize=7, ncol=2)
-        figure.suptitle("Full vehicle: indices per condition and strategy (Tables 2-4)")
-        figure.tight_layout()
-        save(figure, "indices.png")
-
-    for key, x, y, x_label, y_label, title in (
-        ("moving_sperling", "time_s", "sperling", "time / s", "lateral Sperling index / –", "4 s moving window"),
-        (
-            "spectra",
-            "frequency_Hz",
-            "amplitude_m_per_s2",
-            "frequency / Hz",
-            "amplitude / m s$^{-2}$",
-            "front-floor lateral acceleration spectrum",
-        ),
-    ):
+    for key, name, draw, title in drawings:
         frame = frames.get(key)
         if frame is None or not len(frame):
             continue
-        conditions = list(dict.fromkeys(zip(frame["profile"], frame["speed_km_per_h"], strict=True)))
-        columns = 2 if len(conditions) > 1 else 1
-        rows = int(math.ceil(len(conditions) / columns))
-        figure, axes_grid = plt.subplots(rows, columns, figsize=(12, 3.6 * rows), squeeze=False)
-        for axes, (profile, speed) in zip(axes_grid.ravel(), conditions, strict=False):
-            selected = frame[(frame["profile"] == profile) & (frame["speed_km_per_h"] == speed)]
-            for strategy in dict.fromkeys(selected["strategy"]):
-                curve = selected[selected["strategy"] == strategy]
-                axes.plot(curve[x], curve[y], **strategy_line_style(strategy))
-            axes.set_title(f"{profile}, {speed:g} km/h")
-            axes.set_xlabel(x_label)
-            axes.set_ylabel(y_label)
-        axes_grid.ravel()[0].legend(fontsize=7, ncol=4)
+        figure = _blank_figure((14.0, 7.0))
+        # fixed margins as on the report's pages (the Fig. 17 drawing places its legend above the panels itself)
+        figure.subplots_adjust(left=0.07, right=0.98, bottom=0.1, top=0.86, wspace=0.3, hspace=0.45)
+        draw(figure, frame)
         figure.suptitle(f"Full vehicle: {title}")
-        figure.tight_layout()
-        save(figure, f"{key}.png")
-
-    ramp = frames.get("speed_ramp")
-    if ramp is not None and len(ramp):
-        figure, (left, right) = plt.subplots(1, 2, figsize=(13, 4.2))
-        for strategy in dict.fromkeys(ramp["strategy"]):
-            curve = ramp[ramp["strategy"] == strategy]
-            left.plot(curve["speed_km_per_h"], curve["acceleration_rms_m_per_s2"], **strategy_line_style(strategy))
-        left.set_xlabel("speed / km h$^{-1}$")
-        left.set_ylabel("RMS lateral acceleration (10 s window) / m s$^{-2}$")
-        left.legend(fontsize=7)
-        reference = "soft" if "soft" in set(ramp["strategy"]) else ramp["strategy"].iloc[0]
-        curve = ramp[ramp["strategy"] == reference]
-        right.plot(curve["speed_km_per_h"], curve["yaw_envelope_rad_per_s2"], label="yaw")
-        right.plot(curve["speed_km_per_h"], curve["roll_envelope_rad_per_s2"], label="roll")
-        right.set_xlabel("speed / km h$^{-1}$")
-        right.set_ylabel("angular acceleration envelope / rad s$^{-2}$")
-        right.set_title(f"carbody yaw and roll ({reference}; the model has no pitch)")
-        right.legend(fontsize=7)
-        figure.suptitle("Full vehicle: speed ramp on the 10 m / 4 mm sinusoid (Fig. 12)")
-        figure.tight_layout()
-        save(figure, "speed_ramp.png")
-
-    delay = frames.get("delay")
-    if delay is not None and len(delay):
-        ranges = list(dict.fromkeys(delay["speed_range_km_per_h"]))
-        figure, axes_row = plt.subplots(1, len(ranges), figsize=(6.5 * len(ranges), 4.2), squeeze=False)
-        for axes, speed_range in zip(axes_row.ravel(), ranges, strict=True):
-            selected = delay[delay["speed_range_km_per_h"] == speed_range]
-            for strategy in dict.fromkeys(selected["strategy"]):
-                curve = selected[selected["strategy"] == strategy]
-                axes.plot(
-                    curve["delay_ms"],
-                    curve["acceleration_rms_m_per_s2"],
-                    marker="o",
-                    markersize=3,
-                    **strategy_line_style(strategy),
-                )
-            axes.set_title(f"{speed_range} km/h")
-            axes.set_xlabel("extra control delay / ms")
-            axes.set_ylabel("RMS lateral acceleration / m s$^{-2}$")
-        axes_row.ravel()[0].legend(fontsize=7)
-        figure.suptitle("Full vehicle: extra control delay (Fig. 13)")
-        figure.tight_layout()
-        save(figure, "delay.png")
+        _save(figure, folder / name)
+        written.append(folder / name)
     return written

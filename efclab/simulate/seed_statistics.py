@@ -207,7 +207,7 @@ def condition_rankings(
 def ranking_groups(strategies: Sequence[str]) -> dict[str, tuple[str, ...] | None]:
     """The groups of the paper's claims for the strategies of a table: all; the paper's strategies (no PDD); the
     paper's semi-active ones (SH, ADD, SH-ADD, EFC); each with the tuned EFC columns (``efc:<label>``) added."""
-    from efclab.simulate.compare import PAPER_SEMI_ACTIVE, PAPER_STRATEGIES
+    from efclab.control.catalogue import PAPER_SEMI_ACTIVE, PAPER_STRATEGIES
     from efclab.simulate.tuned_controllers import is_tuned
 
     tuned = tuple(name for name in strategies if is_tuned(name))

@@ -21,6 +21,7 @@ from efclab.models.track import SpeedProfile, TrackIrregularity, track_input_ser
 from efclab.models.vehicle.full_vehicle import FullVehicle
 from efclab.models.vehicle.speed_varying import speed_varying_vehicle
 from efclab.simulate.conditions import (
+    MINIMUM_SUBSTEPS,
     SUBSTEP_DEFLECTION_RATE_M_PER_S,
     condition_vehicle,
     seed_generators,
@@ -72,8 +73,11 @@ def speed_varying_loop(
     from efclab.simulate.closed_loop import ClosedLoop, CompiledSimulator, SimulationSettings
 
     check_strategy(strategy_name)
-    substeps = settings.substeps or stable_substeps(
-        profile, minimum_speed_km_per_h, damper, settings.control_step_s, SUBSTEP_DEFLECTION_RATE_M_PER_S
+    substeps = settings.substeps or max(
+        MINIMUM_SUBSTEPS,
+        stable_substeps(
+            profile, minimum_speed_km_per_h, damper, settings.control_step_s, SUBSTEP_DEFLECTION_RATE_M_PER_S
+        ),
     )
     key = (profile, strategy_name, damper_key(damper), settings.structure_key(), maximum_delay_steps, substeps)
     cached = _SPEED_VARYING_CACHE.get(key)

@@ -243,4 +243,11 @@ def test_seed_table_means_and_rankings_count_each_run(tmp_path):
     assert set(rankings["of_runs"]) == {2}
     result = compare.CompareResult(full_vehicle_runs.IndexTable(()), None, None, None, None, None, seed_table=frame)
     written = compare.write_compare(result, tmp_path, figures=False)
-    assert {path.name for path in written} == {"indices.csv", "indices_by_seed.csv", "indices_mean.csv", "rankings.csv"}
+    assert {path.name for path in written} == {
+        "indices.csv",
+        "indices_by_seed.csv",
+        "indices_mean.csv",
+        "rankings.csv",
+        "paired_differences.csv",
+        "condition_rankings.csv",
+    }

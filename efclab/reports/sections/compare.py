@@ -18,6 +18,18 @@ from pathlib import Path
 
 import numpy as np
 
+from efclab.figures.compare import (
+    INDICES,
+    condition_title,
+    index_value,
+    ordered_conditions,
+    plot_changes_against_soft,
+    plot_delay,
+    plot_moving_sperling,
+    plot_spectra,
+    plot_speed_ramp,
+    plot_time_histories,
+)
 from efclab.metrics.indices import change_against_reference_percent
 from efclab.reports.pages import PageCollector, Section, SectionData, register_section
 from efclab.reports.results import (
@@ -38,26 +50,17 @@ from efclab.reports.style import (
     CONTENT_RECT,
     profile_label,
     sort_strategies,
-    strategy_colour,
     strategy_label,
-    strategy_line_style,
 )
 from efclab.reports.tables import Table, draw_table
 
 CONDITION = ("profile", "speed_km_per_h")
-INDICES = (
-    ("sperling", "Lateral Sperling index / –"),
-    ("deflection_rms_mm", "RMS of displacement / mm"),
-    ("jerk_rms_m_per_s3", "RMS of jerk / m s⁻³"),
-)
 SHORT_LABELS = {
     "sperling": "Sperling / –",
     "deflection_rms_mm": "displacement / mm",
     "jerk_rms_m_per_s3": "jerk / m s⁻³",
 }
 TRACK_SHIFT = "track_shift_force_max_kN"
-SHORT_PROFILE_LABELS = {"lm": "LM", "worn": "worn LM"}
-SPECTRUM_SHOWN_HZ = 10.0  # the paper's Fig. 19 range; the carbody response lies below it
 # The paper's HIL results (Tables 2-4), for comparison beside ours: {profile: {strategy: (W80, W100, D80, D100,
 # J80, J100)}} and the maximum track shift force in kN at 80 and 100 km/h.
 PAPER_TABLES = {
@@ -161,59 +164,35 @@ def load_compare(results_directory: Path) -> SectionData:
     return SectionData(content=content, files=tuple(files), notes=tuple(notes))
 
 
-def _conditions(frame) -> list[tuple[str, float]]:
-    """Conditions in the paper's order: worn LM before LM (Tables 2, 3), speeds increasing."""
-    order = {"worn": 0, "lm": 1}
-    keys = {(profile, float(speed)) for profile, speed in zip(frame["profile"], frame["speed_km_per_h"], strict=True)}
-    return sorted(keys, key=lambda key: (order.get(key[0], 2), key[0], key[1]))
-
-
-def _condition_title(condition: tuple[str, float]) -> str:
-    return f"{profile_label(condition[0])}, {condition[1]:g} km/h"
-
-
 def render_compare(data: SectionData, pages: PageCollector) -> None:
     content = data.content
     indices = content["indices"]
-    for profile in dict.fromkeys(profile for profile, _ in _conditions(indices)):
+    for profile in dict.fromkeys(profile for profile, _ in ordered_conditions(indices)):
         _index_table_page(indices, profile, pages)
     _track_shift_page(indices, pages)
     _comparison_bars_page(indices, pages)
-    if content["moving_sperling"] is not None:
-        _per_condition_page(
-            content["moving_sperling"],
-            "time_s",
-            "sperling",
-            pages,
+    for key, draw, title, subtitle in (
+        (
+            "moving_sperling",
+            plot_moving_sperling,
             "Full vehicle: moving-window lateral Sperling index (paper Fig. 18b)",
             "Front-floor lateral Sperling index over a 4 s moving window",
-            "time / s",
-            "lateral Sperling index / –",
-        )
-    if content["spectra"] is not None:
-        _per_condition_page(
-            content["spectra"],
-            "frequency_Hz",
-            "amplitude_m_per_s2",
-            pages,
+        ),
+        (
+            "spectra",
+            plot_spectra,
             "Full vehicle: spectra of the carbody lateral acceleration (paper Fig. 19)",
             "Single-sided amplitude spectrum of the front-floor lateral acceleration",
-            "frequency / Hz",
-            "acceleration amplitude / m s$^{-2}$",
-            x_max=SPECTRUM_SHOWN_HZ,
-        )
-    if content["time_histories"] is not None:
-        _per_condition_page(
-            content["time_histories"],
-            "time_s",
-            "acceleration_m_per_s2",
-            pages,
+        ),
+        (
+            "time_histories",
+            plot_time_histories,
             "Full vehicle: time histories of the front-floor acceleration (paper Fig. 18a)",
             "Front-floor carbody lateral acceleration",
-            "time / s",
-            "lateral acceleration / m s$^{-2}$",
-            thin=True,
-        )
+        ),
+    ):
+        if content[key] is not None:
+            draw(pages.new_page(title, subtitle), content[key])
     if content["speed_ramp"] is not None:
         _speed_ramp_page(content["speed_ramp"], pages)
     if content["delay"] is not None:
@@ -222,22 +201,13 @@ def render_compare(data: SectionData, pages: PageCollector) -> None:
         render_statistics(content["statistics"], pages)
 
 
-def _value(indices, condition, strategy, column) -> float:
-    rows = indices[
-        (indices["profile"] == condition[0])
-        & (indices["speed_km_per_h"] == condition[1])
-        & (indices["strategy"] == strategy)
-    ]
-    return float(rows[column].iloc[0]) if len(rows) else float("nan")
-
-
 def _change(value: float, soft: float) -> str:
     change = change_against_reference_percent(value, soft)
     return "" if not np.isfinite(change) else f" ({change:+.1f} %)".replace("-", "−")
 
 
 def _index_table_page(indices, profile: str, pages: PageCollector) -> None:
-    conditions = [condition for condition in _conditions(indices) if condition[0] == profile]
+    conditions = [condition for condition in ordered_conditions(indices) if condition[0] == profile]
     strategies = sort_strategies(indices["strategy"])
     columns = ["Strategy"]
     for name, _ in INDICES:
@@ -249,8 +219,8 @@ def _index_table_page(indices, profile: str, pages: PageCollector) -> None:
         row = [strategy_label(strategy)]
         for name, _ in INDICES:
             for condition in conditions:
-                value = _value(indices, condition, strategy, name)
-                soft = _value(indices, condition, "soft", name)
+                value = index_value(indices, condition, strategy, name)
+                soft = index_value(indices, condition, "soft", name)
                 row.append(f"{value:.2f}{_change(value, soft) if strategy != 'soft' else ''}")
                 column = len(row) - 1
                 if np.isfinite(value) and (column not in best or value < best[column][0]):
@@ -296,13 +266,13 @@ def _index_table_page(indices, profile: str, pages: PageCollector) -> None:
 
 
 def _track_shift_page(indices, pages: PageCollector) -> None:
-    conditions = _conditions(indices)
+    conditions = ordered_conditions(indices)
     strategies = sort_strategies(indices["strategy"])
     columns = ["Condition", *(strategy_label(strategy) for strategy in strategies)]
     rows, bold = [], set()
     for row_index, condition in enumerate(conditions):
-        values = [_value(indices, condition, strategy, TRACK_SHIFT) for strategy in strategies]
-        rows.append([_condition_title(condition), *(f"{value:.2f}" for value in values)])
+        values = [index_value(indices, condition, strategy, TRACK_SHIFT) for strategy in strategies]
+        rows.append([condition_title(condition), *(f"{value:.2f}" for value in values)])
         finite = [value if np.isfinite(value) else np.inf for value in values]
         bold.add((row_index, 1 + int(np.argmin(finite))))
     figure = pages.new_page(
@@ -338,117 +308,27 @@ def _track_shift_page(indices, pages: PageCollector) -> None:
 
 
 def _comparison_bars_page(indices, pages: PageCollector) -> None:
-    conditions = _conditions(indices)
-    strategies = [strategy for strategy in sort_strategies(indices["strategy"]) if strategy != "soft"]
     figure = pages.new_page(
         "Full vehicle: improvement against soft (paper Fig. 17)",
         "Change of each index against the passive soft suspension per condition; above zero is better than soft",
     )
-    figure.subplots_adjust(top=0.80)  # room for the shared legend above the panels
-    axes_row = figure.subplots(1, len(INDICES), sharey=False)
-    width = 0.8 / max(len(strategies), 1)
-    positions = np.arange(len(conditions))
-    for axes, (name, label) in zip(axes_row, INDICES, strict=True):
-        for offset, strategy in enumerate(strategies):
-            changes = []
-            for condition in conditions:
-                soft = _value(indices, condition, "soft", name)
-                value = _value(indices, condition, strategy, name)
-                changes.append(change_against_reference_percent(value, soft))
-            axes.bar(
-                positions + (offset - (len(strategies) - 1) / 2) * width,
-                changes,
-                width,
-                color=strategy_colour(strategy),
-                label=strategy_label(strategy),
-            )
-        axes.axhline(0.0, color="black", linewidth=0.8)
-        axes.set_xticks(positions, [f"{SHORT_PROFILE_LABELS.get(c[0], c[0])}\n{c[1]:g} km/h" for c in conditions])
-        axes.set_ylabel("change against soft / %")
-        axes.set_title(label.split(" / ")[0])
-        axes.grid(axis="x", visible=False)
-    # One legend for the three panels, outside them, so no bar hides behind it.
-    figure.legend(
-        *axes_row[0].get_legend_handles_labels(), loc="upper center", bbox_to_anchor=(0.5, 0.885), ncol=len(strategies)
-    )
-
-
-def _per_condition_page(
-    frame, x: str, y: str, pages, title, subtitle, x_label, y_label, thin=False, x_max: float | None = None
-) -> None:
-    conditions = _conditions(frame)
-    columns = 2 if len(conditions) > 1 else 1
-    rows = int(np.ceil(len(conditions) / columns))
-    figure = pages.new_page(title, subtitle)
-    axes_grid = np.atleast_1d(figure.subplots(rows, columns, squeeze=False)).ravel()
-    for axes, condition in zip(axes_grid, conditions, strict=False):
-        selected = frame[(frame["profile"] == condition[0]) & (frame["speed_km_per_h"] == condition[1])]
-        for strategy in sort_strategies(selected["strategy"]):
-            curve = selected[selected["strategy"] == strategy].sort_values(x)
-            style = strategy_line_style(strategy)
-            if thin:
-                style["linewidth"] = 0.9 if strategy != "efc" else 1.3
-            axes.plot(curve[x], curve[y], **style)
-        axes.set_title(_condition_title(condition))
-        if x_max is not None:
-            axes.set_xlim(0.0, min(x_max, float(selected[x].max())))
-        axes.set_xlabel(x_label)
-        axes.set_ylabel(y_label)
-    for axes in axes_grid[len(conditions) :]:
-        axes.set_axis_off()
-    axes_grid[0].legend(loc="upper right", ncol=4, fontsize=8)
+    plot_changes_against_soft(figure, indices)
 
 
 def _speed_ramp_page(ramp, pages: PageCollector) -> None:
-    envelopes = [
-        c
-        for c in ("yaw_envelope_rad_per_s2", "roll_envelope_rad_per_s2", "pitch_envelope_rad_per_s2")
-        if c in ramp.columns and np.isfinite(ramp[c]).any()
-    ]
     figure = pages.new_page(
         "Full vehicle: speed ramp under the 10 m / 4 mm sinusoid (paper Fig. 12)",
         "RMS carbody lateral acceleration over a 10 s moving window while the speed ramps up",
     )
-    axes_list = figure.subplots(1, 2 if envelopes else 1, squeeze=False).ravel()
-    for strategy in sort_strategies(ramp["strategy"]):
-        curve = ramp[ramp["strategy"] == strategy].sort_values("speed_km_per_h")
-        axes_list[0].plot(curve["speed_km_per_h"], curve["acceleration_rms_m_per_s2"], **strategy_line_style(strategy))
-    axes_list[0].set_xlabel("speed / km h$^{-1}$")
-    axes_list[0].set_ylabel("RMS lateral acceleration / m s$^{-2}$")
-    axes_list[0].legend(loc="best")
-    if envelopes:
-        soft = ramp[ramp["strategy"] == ("soft" if "soft" in set(ramp["strategy"]) else ramp["strategy"].iloc[0])]
-        soft = soft.sort_values("speed_km_per_h")
-        for column, color in zip(envelopes, ("#D55E00", "#0072B2", "#009E73"), strict=False):
-            axes_list[1].plot(soft["speed_km_per_h"], soft[column], color=color, label=column.split("_")[0])
-        axes_list[1].set_xlabel("speed / km h$^{-1}$")
-        axes_list[1].set_ylabel("angular acceleration envelope / rad s$^{-2}$")
-        axes_list[1].set_title(f"carbody yaw, roll, pitch ({strategy_label(soft['strategy'].iloc[0])})")
-        axes_list[1].legend(loc="best")
+    plot_speed_ramp(figure, ramp)
 
 
 def _delay_page(delay, pages: PageCollector) -> None:
-    ranges = list(dict.fromkeys(delay["speed_range_km_per_h"]))
     figure = pages.new_page(
         "Full vehicle: sensitivity to an extra control delay (paper Fig. 13)",
         "RMS carbody lateral acceleration against the added delay, per speed sweep range",
     )
-    axes_list = figure.subplots(1, len(ranges), squeeze=False).ravel()
-    for axes, speed_range in zip(axes_list, ranges, strict=True):
-        selected = delay[delay["speed_range_km_per_h"] == speed_range]
-        for strategy in sort_strategies(selected["strategy"]):
-            curve = selected[selected["strategy"] == strategy].sort_values("delay_ms")
-            axes.plot(
-                curve["delay_ms"],
-                curve["acceleration_rms_m_per_s2"],
-                marker="o",
-                markersize=3,
-                **strategy_line_style(strategy),
-            )
-        axes.set_title(f"{speed_range} km/h")
-        axes.set_xlabel("extra control delay / ms")
-        axes.set_ylabel("RMS lateral acceleration / m s$^{-2}$")
-    axes_list[0].legend(loc="best")
+    plot_delay(figure, delay)
 
 
 SECTION = register_section(

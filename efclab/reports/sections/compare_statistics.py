@@ -18,6 +18,7 @@ import math
 from pathlib import Path
 
 from efclab.errors import InputError
+from efclab.figures.compare import SHORT_PROFILE_LABELS, ordered_conditions
 from efclab.reports.pages import PageCollector
 from efclab.reports.results import present, read_csv
 from efclab.reports.style import CONTENT_RECT, STRATEGY_ORDER, profile_label, sort_strategies, strategy_label
@@ -32,7 +33,6 @@ INDEX_TITLES = {
     "deflection_rms_mm": "RMS secondary displacement",
     "track_shift_force_max_kN": "maximum track shift force",
 }
-SHORT_PROFILE_LABELS = {"lm": "LM", "worn": "worn LM"}
 GROUP_TITLES = {"all": "all strategies", "paper's semi-active": "the paper's semi-active (with tuned EFC)"}
 
 
@@ -82,12 +82,6 @@ def load_statistics(results_directory: Path) -> dict | None:
     return {"paired": paired, "rankings": rankings, "files": [p for p in (paired_path, rankings_path) if present(p)]}
 
 
-def _conditions(frame) -> list[tuple[str, float]]:
-    order = {"worn": 0, "lm": 1}
-    keys = {(profile, float(speed)) for profile, speed in zip(frame["profile"], frame["speed_km_per_h"], strict=True)}
-    return sorted(keys, key=lambda key: (order.get(key[0], 2), key[0], key[1]))
-
-
 def _interval_text(mean: float, low: float, high: float) -> str:
     if not math.isfinite(low):
         return f"{mean:+.1f}"
@@ -121,7 +115,7 @@ def _winner_text(rankings, group: str, index: str, condition: tuple[str, float])
 def render_statistics(statistics: dict, pages: PageCollector) -> None:
     """One page per index: % change against soft with 95 % intervals, and the resolved lowest per condition."""
     paired, rankings = statistics["paired"], statistics["rankings"]
-    conditions = _conditions(paired)
+    conditions = ordered_conditions(paired)
     for index, title in INDEX_TITLES.items():
         rows_of_index = paired[paired["index"] == index]
         if rows_of_index.empty:
