@@ -76,6 +76,21 @@ def test_any_bytes_give_a_result_or_an_input_error(tmp_path, content):
 
 
 @PROPERTY
+@given(content=st.binary(max_size=2000), bom=st.booleans())
+def test_any_source_text_gives_a_test_or_an_input_error(tmp_path, content, bom):
+    from efclab.identify.convert import read_source_text
+
+    path = tmp_path / "5mm3Hz0x5A.txt"  # the source's naming: 5 mm, 3 Hz, 0.5 A
+    path.write_bytes((b"\xef\xbb\xbf" if bom else b"") + content)
+    try:
+        test, name = read_source_text(path)
+    except InputError as error:
+        assert "\n" not in str(error) and str(path) in str(error)
+    else:
+        assert name.current_A == 0.5 and test.sample_count >= 10
+
+
+@PROPERTY
 @given(
     header=st.sampled_from([COLUMNS, ("time_s", "acceleration_m_per_s2"), ("strategy", "frequency_Hz"), COLUMNS[:3]]),
     rows=st.lists(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=1, max_size=6), max_size=40),

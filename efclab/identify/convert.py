@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from efclab.errors import InputError
-from efclab.fileio import parse_number
+from efclab.fileio import parse_number, read_text_file
 from efclab.identify.measurements import (
     CURRENT,
     DISPLACEMENT,
@@ -79,12 +79,7 @@ def read_source_text(path: str | os.PathLike[str]) -> tuple[DamperTest, SourceTe
     """Read one source text file into a :class:`DamperTest` in SI units (mm -> m, mm/s -> m/s)."""
     path = Path(path)
     name = parse_source_name(path)
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(f"{path}: cannot be read ({error})") from None
+    lines = read_text_file(path, "source file").splitlines()  # the one text reader: BOM, UTF-16, binary, folders
     rows: list[list[float]] = []
     row_numbers: list[int] = []
     for index, line in enumerate(lines, start=1):
