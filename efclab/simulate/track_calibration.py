@@ -146,12 +146,6 @@ def _data_relative(path: Path) -> str:
         return str(path)
 
 
-def _toml_string(text: str) -> str:
-    import json
-
-    return json.dumps(text, ensure_ascii=False)
-
-
 def track_file_text(
     calibration: TrackCalibration, settings: EvaluationSettings, note: str = "", shape_note: str = "", how: str = ""
 ) -> str:
@@ -172,41 +166,42 @@ def track_file_text(
         f"{spread:.4f}); every amplitude of the spectrum times this factor, its PSDs times the square "
         f"({track.amplitude_factor**2:.4f}); the same factor for every condition and strategy"
     )
-    lines = [
-        "# The random track of the full-vehicle evaluations (efclab.simulate.full_vehicle_runs, docs/evaluation.md).",
-        "# Written by `efclab calibrate-track`; SI units, the unit in every key.",
-        "",
-        "[meta]",
-        f"description = {_toml_string('Calibrated random track: spectrum, band and amplitude factor')}",
-        f"documentation = {_toml_string('docs/evaluation.md')}",
-        f"calibration = {_toml_string(how)}",
-    ]
+    import tomli_w
+
+    meta: dict[str, str] = {
+        "description": "Calibrated random track: spectrum, band and amplitude factor",
+        "documentation": "docs/evaluation.md",
+        "calibration": how,
+    }
     if calibration.damper_file:
-        lines.append(f"damper_file = {_toml_string(calibration.damper_file)}")
-        lines.append(f"damper_sha256 = {_toml_string(calibration.damper_sha256)}")
+        meta["damper_file"] = calibration.damper_file
+        meta["damper_sha256"] = calibration.damper_sha256
     if note:
-        lines.append(f"note = {_toml_string(note)}")
+        meta["note"] = note
     spectrum_source = (
         "choice: German low-interference spectrum (DESIGN.md constants), alignment and cross-level "
         "independent; the paper gives no track spectrum for its HIL runs"
     )
     band_source = "choice: efclab.models.track defaults; 1 m is 22-28 Hz and 120 m 0.19-0.23 Hz at 80-100 km/h"
     shape_source = shape_note or "the German spectrum's published shape (DESIGN.md constants); not calibrated"
-    lines += [
-        "",
-        "[track]",
-        f"spectrum_name = {{ value = {_toml_string(track.spectrum_name)}, source = {_toml_string(spectrum_source)} }}",
-        f"amplitude_factor = {{ value = {track.amplitude_factor!r}, source = {_toml_string(how)} }}",
-        f"minimum_wavelength_m = {{ value = {track.minimum_wavelength_m!r}, source = {_toml_string(band_source)} }}",
-        f"maximum_wavelength_m = {{ value = {track.maximum_wavelength_m!r}, source = {_toml_string(band_source)} }}",
-        f"spacing_m = {{ value = {track.spacing_m!r}, source = {_toml_string('choice: 5 cm, 20 samples per 1 m')} }}",
-        f"cutoff_wavenumber_rad_per_m = {{ value = {track.cutoff_wavenumber_rad_per_m!r}, "
-        f"source = {_toml_string(shape_source)} }}",
-        f"roll_off_wavenumber_rad_per_m = {{ value = {track.roll_off_wavenumber_rad_per_m!r}, "
-        f"source = {_toml_string(shape_source)} }}",
-        "",
-    ]
-    return "\n".join(lines)
+    entries = {
+        "spectrum_name": (track.spectrum_name, spectrum_source),
+        "amplitude_factor": (track.amplitude_factor, how),
+        "minimum_wavelength_m": (track.minimum_wavelength_m, band_source),
+        "maximum_wavelength_m": (track.maximum_wavelength_m, band_source),
+        "spacing_m": (track.spacing_m, "choice: 5 cm, 20 samples per 1 m"),
+        "cutoff_wavenumber_rad_per_m": (track.cutoff_wavenumber_rad_per_m, shape_source),
+        "roll_off_wavenumber_rad_per_m": (track.roll_off_wavenumber_rad_per_m, shape_source),
+    }
+    document = {
+        "meta": meta,
+        "track": {key: {"value": value, "source": source} for key, (value, source) in entries.items()},
+    }
+    header = (
+        "# The random track of the full-vehicle evaluations (efclab.simulate.full_vehicle_runs, docs/evaluation.md).\n"
+        "# Written by `efclab calibrate-track`; SI units, the unit in every key.\n\n"
+    )
+    return header + tomli_w.dumps(document)
 
 
 # --------------------------------------------------------------------------------------------------------------
