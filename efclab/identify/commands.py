@@ -145,10 +145,8 @@ def _identify(arguments: argparse.Namespace) -> int:
         raise InputError(f"--model {model}: unknown (expected auto or one of {', '.join(MODEL_FAMILY)})")
     workers = available_cpus() if arguments.workers is None else arguments.workers
     check_range(workers, "--workers", 1, 64)
-    if not (math.isfinite(arguments.fit_duration_s) and arguments.fit_duration_s >= 0):
-        raise InputError("--fit-duration-s must be >= 0")
-    if not (math.isfinite(arguments.force_scale) and arguments.force_scale > 0):
-        raise InputError("--force-scale must be positive")
+    check_range(arguments.fit_duration_s, "--fit-duration-s", 0.0, 3600.0, "s")  # 0: all of each test
+    check_range(arguments.force_scale, "--force-scale", 0.0, 1000.0, low_open=True)  # lab to vehicle; paper: 5
     if arguments.sweeps == [] and (arguments.step or arguments.validate):
         raise InputError("identify: --step/--validate given without SWEEP.csv files to fit")
     # Outputs first: a fit of minutes must not end in an unwritable --out or --plots.
