@@ -94,19 +94,19 @@ NUMPY: Operations = _NumpyOperations()
 CASADI: Operations = _CasadiOperations()
 
 
-def rk4_steps(derivative: Callable[[Any, Any], Any], state: Any, duration: float, substeps: int) -> Any:
+def rk4_steps(derivative: Callable[[float, Any], Any], state: Any, duration: float, substeps: int) -> Any:
     """The state ``duration`` later by ``substeps`` classical Runge-Kutta steps (NumPy arrays or CasADi symbols).
 
-    ``derivative(time, state)`` is the rate at ``time`` from the start of the interval (0 .. duration), so inputs
+    ``derivative(fraction, state)`` is the rate at ``fraction`` (0 .. 1) of the interval, so that inputs
     interpolated over the interval are the caller's. The one RK4 of efclab: the compiled closed loop, the NumPy
     reference simulator and the identification's damper simulation all step with it.
     """
     step = duration / substeps
     for index in range(substeps):
-        start = index * step
+        start, middle, end = index / substeps, (index + 0.5) / substeps, (index + 1) / substeps
         k1 = derivative(start, state)
-        k2 = derivative(start + 0.5 * step, state + 0.5 * step * k1)
-        k3 = derivative(start + 0.5 * step, state + 0.5 * step * k2)
-        k4 = derivative(start + step, state + step * k3)
-        state = state + (step / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        k2 = derivative(middle, state + step / 2 * k1)
+        k3 = derivative(middle, state + step / 2 * k2)
+        k4 = derivative(end, state + step * k3)
+        state = state + step / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return state

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from efclab.fileio import atomic_path
+from efclab.fileio import write_csv_atomic
 from efclab.identify.measurements import DamperTest
 from efclab.identify.scoring import model_measurement, score, series_of, sine_frequency_Hz
 from efclab.layout import IDENTIFY_BANDS, IDENTIFY_CURVES, IDENTIFY_FIT, IDENTIFY_INVERSE_MAP, IDENTIFY_STEPS
@@ -38,8 +38,7 @@ INVERSE_MAP_FORCES = 41
 
 def _write_csv(frame: Any, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as temporary:
-        frame.to_csv(temporary, index=False, float_format="%.10g")
+    write_csv_atomic(path, frame)
     return path
 
 

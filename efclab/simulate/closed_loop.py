@@ -42,7 +42,7 @@ from typing import Any
 import casadi
 import numpy as np
 
-from efclab.backend import CASADI
+from efclab.backend import CASADI, rk4_steps
 from efclab.codegen import CompilerSettings, Stepper, compile_linear_stepper, compile_stepper
 from efclab.control.base import Strategy
 from efclab.errors import InputError, SimulationDivergedError
@@ -578,20 +578,11 @@ class ClosedLoop:
             symbols.update(f=free_response, r=coupling)
         else:
             # RK4 over the substeps, commands held, track interpolated linearly within the step.
-            substep = dt / self.settings.substeps
-            for index in range(self.settings.substeps):
-                start = index * substep
+            def derivative(fraction, state):
+                track = track_start + fraction * (track_end - track_start)
+                return dynamics(state, track, track_rate, applied_commands)[0]
 
-                def derivative(offset, state, start=start):
-                    fraction = (start + offset) / dt
-                    track = track_start + fraction * (track_end - track_start)
-                    return dynamics(state, track, track_rate, applied_commands)[0]
-
-                k1 = derivative(0.0, x)
-                k2 = derivative(0.5 * substep, x + 0.5 * substep * k1)
-                k3 = derivative(0.5 * substep, x + 0.5 * substep * k2)
-                k4 = derivative(substep, x + substep * k3)
-                x = x + (substep / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            x = rk4_steps(derivative, x, dt, self.settings.substeps)
 
         z_next = casadi.vertcat(
             x,

@@ -190,7 +190,7 @@ def simulate_reference(
             return dynamics(x_now, track_now, track_rate, commands)[0]
 
         if integrator == "rk4":
-            x = rk4_steps(derivative, x, dt, loop.settings.substeps)
+            x = rk4_steps(lambda fraction, state: derivative(fraction * dt, state), x, dt, loop.settings.substeps)
         else:
             from scipy.integrate import solve_ivp
 

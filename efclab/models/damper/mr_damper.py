@@ -47,7 +47,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from efclab.backend import CASADI, NUMPY, Operations
+from efclab.backend import CASADI, NUMPY, Operations, rk4_steps
 from efclab.errors import EfclabError, InputError
 from efclab.fileio import data_file, read_json_file
 from efclab.models.damper.base import DamperModel, Demand, Measurement
@@ -568,18 +568,10 @@ class MRDamperModel(DamperModel):
 
 
 def rk4_over_sample(rate: Any, state: Any, sample_time_s: float, substeps: int) -> Any:
-    """The state one sample later: ``substeps`` classical RK4 steps; ``rate(state, fraction)`` is the derivative
-    at the fraction 0..1 of the sample (inputs are interpolated within the sample by the caller)."""
-    h = sample_time_s / substeps
-    s = state
-    for k in range(substeps):
-        a, b, c = k / substeps, (k + 0.5) / substeps, (k + 1) / substeps
-        k1 = rate(s, a)
-        k2 = rate(s + h / 2 * k1, b)
-        k3 = rate(s + h / 2 * k2, b)
-        k4 = rate(s + h * k3, c)
-        s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return s
+    """The state one sample later: ``substeps`` classical RK4 steps (:func:`efclab.backend.rk4_steps`);
+    ``rate(state, fraction)`` is the derivative at the fraction 0..1 of the sample (inputs are interpolated within
+    the sample by the caller)."""
+    return rk4_steps(lambda fraction, s: rate(s, fraction), state, sample_time_s, substeps)
 
 
 @functools.lru_cache(maxsize=64)
