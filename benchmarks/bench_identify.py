@@ -71,7 +71,12 @@ def main() -> None:
     parser.add_argument("--starts", type=int, default=2)
     parser.add_argument("--model", default=None, help="member of the model family (default: identify's default)")
     parser.add_argument("--scipy-evaluations", type=int, default=60)
+    parser.add_argument(
+        "--smallest", action="store_true", help="seconds: one start, 0.5 s of each test, 5 iterations (a smoke test)"
+    )
     arguments = parser.parse_args()
+    if arguments.smallest:
+        arguments.starts, arguments.scipy_evaluations = 1, 3
 
     from efclab.identify.measurements import read_test_csv
     from efclab.identify.multistart import draw_starts, law_model
@@ -84,6 +89,10 @@ def main() -> None:
     tests = [read_test_csv(path) for path in fit_paths]
     model = arguments.model or DEFAULT_MODEL
     settings = model_settings(model, HysteresisFitSettings(starts=arguments.starts))
+    if arguments.smallest:
+        import dataclasses
+
+        settings = dataclasses.replace(settings, fit_duration_s=0.5, max_iterations=5)
 
     began, cpu_began = time.perf_counter(), time.process_time()
     prepared = [prepare_test(test, settings.warm_up_s) for test in tests]

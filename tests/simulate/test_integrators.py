@@ -257,6 +257,7 @@ def test_a_speed_profile_run_is_rerun_when_its_peak_needs_more_substeps(monkeypa
         return 1 if len(choices) == 1 else 2
 
     monkeypatch.setattr(speed_varying, "stable_substeps", rule)
+    monkeypatch.setattr(speed_varying, "MINIMUM_SUBSTEPS", 1)
     settings = evaluation_settings.EvaluationSettings()
     speed = 80.0 / 3.6
     irregularity = FadedIrregularity(conditions.random_track(settings.track_settings, 3, 80.0), 0.0, speed * 0.5)
