@@ -167,7 +167,7 @@ def test_corrupt_tuning_results_are_named(tmp_path):
     log = pd.read_csv(log_path, dtype=str, keep_default_na=False)
     log.loc[2, "L_tos"] = "inf"  # a successful evaluation cannot have an infinite objective
     log.to_csv(log_path, index=False)
-    with pytest.raises(InputError, match=r"tune\.evaluations\.csv: row 4, column 'L_tos': not finite"):
+    with pytest.raises(InputError, match=r"tune\.evaluations\.csv: row 4, column 'L_tos': inf is not a finite number"):
         load_tune(tmp_path)
     log.iloc[:-1].assign(L_tos=lambda frame: frame["L_tos"].replace("inf", "2.5")).to_csv(log_path, index=False)
     with pytest.raises(InputError, match="35 rows, but .* says 36 evaluations"):

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from efclab.errors import InputError
+from efclab.fileio import parse_number
 from efclab.reports.pages import PageCollector, Section, SectionData, register_section
 from efclab.reports.results import (
     TUNE_CONFIG,
@@ -62,13 +63,8 @@ def read_evaluation_log(path: Path):
     for column in index_columns:
         values = []
         for row, (raw, status) in enumerate(zip(frame[column], frame["status"], strict=True), start=2):
-            try:
-                value = float(str(raw).strip() or "nan")
-            except ValueError:
-                raise InputError(f"{path}: row {row}, column '{column}': '{raw}' is not a number") from None
-            if status == "ok" and not math.isfinite(value):
-                raise InputError(f"{path}: row {row}, column '{column}': not finite on a row with status ok")
-            values.append(value if status == "ok" else math.nan)
+            # An ok row holds a finite number; a failed evaluation's values (inf or empty) are not drawn.
+            values.append(parse_number(raw, path, row, f"'{column}'") if status == "ok" else math.nan)
         frame[column] = values
     frame["evaluation"] = frame["evaluation"].astype(int)
     frame["start"] = frame["start"].astype(int)
