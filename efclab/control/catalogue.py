@@ -43,9 +43,15 @@ def strategy_label(name: str) -> str:
     return STRATEGY_LABELS.get(name, name)
 
 
+# A tuned EFC column (efc:<label>): Tol's wine, far from SH's blue and EFC's vermillion.
+TUNED_EFC_COLOUR = "#882255"
+
+
 def strategy_colour(name: str) -> str:
     if name in STRATEGY_COLOURS:
         return STRATEGY_COLOURS[name]
+    if name == "efc:tuned":
+        return TUNED_EFC_COLOUR
     return _FALLBACK_COLOURS[sum(map(ord, name)) % len(_FALLBACK_COLOURS)]
 
 
