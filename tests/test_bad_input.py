@@ -403,7 +403,20 @@ def _wait_for_workers(group: int, count: int, timeout_s: float = 60.0) -> None:
 def test_no_process_of_a_tuning_run_outlives_it(tmp_path, sent, status):
     """SIGTERM, Ctrl-C or SIGKILL of ``efclab tune``: within 5 s no worker and no resource tracker is left."""
     process = subprocess.Popen(
-        _efclab("tune", "--objective", "synthetic", "--budget", "10000", "--workers", "2", "--out", "out/e.toml"),
+        # 0.05 s of CPU per evaluation: the search cannot finish (or converge) before the signal arrives.
+        _efclab(
+            "tune",
+            "--objective",
+            "synthetic",
+            "--synthetic-cost",
+            "0.05",
+            "--budget",
+            "10000",
+            "--workers",
+            "2",
+            "--out",
+            "out/e.toml",
+        ),
         cwd=tmp_path,
         start_new_session=True,  # its own process group: the workers and the tracker are found by it
         stdout=subprocess.DEVNULL,

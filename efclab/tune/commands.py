@@ -46,13 +46,16 @@ def _check_damper_file(path: str | None) -> Path | None:
     return damper
 
 
-def build_objective(kind: str, profile: str, damper: Path | None, seed: int, duration_s: float = 20.0) -> Any:
-    """The objective a verb evaluates: the full-vehicle L_tos, or the synthetic test objective."""
+def build_objective(
+    kind: str, profile: str, damper: Path | None, seed: int, duration_s: float = 20.0, synthetic_cost_s: float = 0.0
+) -> Any:
+    """The objective a verb evaluates: the full-vehicle L_tos, or the synthetic test objective (which burns
+    ``synthetic_cost_s`` of CPU per evaluation, to stand in for a simulation)."""
     profiles = profiles_of(profile)
     if kind == "synthetic":
         from efclab.tune.synthetic import SyntheticObjective
 
-        return SyntheticObjective(profiles=profiles, seed=seed)
+        return SyntheticObjective(profiles=profiles, seed=seed, cost_s=synthetic_cost_s)
     try:
         from efclab.tune.full_vehicle import full_vehicle_objective
     except ImportError as error:
@@ -84,6 +87,13 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
         choices=OBJECTIVE_CHOICES,
         default="full-vehicle",
         help="full-vehicle L_tos (default) or the synthetic test objective with a known optimum",
+    )
+    parser.add_argument(
+        "--synthetic-cost",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="CPU seconds the synthetic objective burns per evaluation, as a simulation would (default 0; 0-10)",
     )
     parser.add_argument(
         "--duration", type=float, default=20.0, metavar="S", help="evaluated time per simulation, s (default 20)"
@@ -183,7 +193,14 @@ def run_tune(arguments: argparse.Namespace) -> int:
         )
     except ValueError as error:
         raise InputError(str(error)) from None
-    objective = build_objective(arguments.objective, arguments.profile, damper, arguments.seed, arguments.duration)
+    objective = build_objective(
+        arguments.objective,
+        arguments.profile,
+        damper,
+        arguments.seed,
+        arguments.duration,
+        check_range(arguments.synthetic_cost, "--synthetic-cost", 0.0, 10.0, "s"),
+    )
     with (
         open_executor(arguments.workers, arguments.scheduler) as executor,
         _progress(settings.budget, not arguments.json, "tune") as progress,
@@ -242,7 +259,14 @@ def _run_pareto(arguments: argparse.Namespace, damper: Path | None, out: Path) -
         )
     except ValueError as error:
         raise InputError(str(error)) from None
-    objective = build_objective(arguments.objective, arguments.profile, damper, arguments.seed, arguments.duration)
+    objective = build_objective(
+        arguments.objective,
+        arguments.profile,
+        damper,
+        arguments.seed,
+        arguments.duration,
+        check_range(arguments.synthetic_cost, "--synthetic-cost", 0.0, 10.0, "s"),
+    )
     with (
         open_executor(arguments.workers, arguments.scheduler) as executor,
         _progress(settings.budget, not arguments.json, "pareto") as progress,
@@ -288,7 +312,14 @@ def run_grid_study(arguments: argparse.Namespace) -> int:
     for beside in (out.with_suffix(".json"), out.with_suffix(".manifest.json")):
         check_output_file(beside, "--out")
     settings = GridSettings.paper(refinement=arguments.refinement)
-    objective = build_objective(arguments.objective, arguments.profile, damper, arguments.seed, arguments.duration)
+    objective = build_objective(
+        arguments.objective,
+        arguments.profile,
+        damper,
+        arguments.seed,
+        arguments.duration,
+        check_range(arguments.synthetic_cost, "--synthetic-cost", 0.0, 10.0, "s"),
+    )
     total = settings.shape[0] * settings.shape[1]
     with (
         open_executor(arguments.workers, arguments.scheduler) as executor,
