@@ -63,6 +63,12 @@ def build_objective(
     return full_vehicle_objective(profiles=profiles, damper_file=damper, seed=seed, duration_s=duration_s)
 
 
+def _objective_of(arguments: argparse.Namespace, damper: Path | None) -> Any:
+    """The objective the common options of tune and grid ask for."""
+    cost = check_range(arguments.synthetic_cost, "--synthetic-cost", 0.0, 10.0, "s")
+    return build_objective(arguments.objective, arguments.profile, damper, arguments.seed, arguments.duration, cost)
+
+
 @contextlib.contextmanager
 def _progress(total: int, enabled: bool, description: str) -> Iterator[Callable[[int], None] | None]:
     """A tqdm bar on stderr when it is a terminal and the output is not JSON; otherwise no bar."""
@@ -193,14 +199,7 @@ def run_tune(arguments: argparse.Namespace) -> int:
         )
     except ValueError as error:
         raise InputError(str(error)) from None
-    objective = build_objective(
-        arguments.objective,
-        arguments.profile,
-        damper,
-        arguments.seed,
-        arguments.duration,
-        check_range(arguments.synthetic_cost, "--synthetic-cost", 0.0, 10.0, "s"),
-    )
+    objective = _objective_of(arguments, damper)
     with (
         open_executor(arguments.workers, arguments.scheduler) as executor,
         _progress(settings.budget, not arguments.json, "tune") as progress,
@@ -259,14 +258,7 @@ def _run_pareto(arguments: argparse.Namespace, damper: Path | None, out: Path) -
         )
     except ValueError as error:
         raise InputError(str(error)) from None
-    objective = build_objective(
-        arguments.objective,
-        arguments.profile,
-        damper,
-        arguments.seed,
-        arguments.duration,
-        check_range(arguments.synthetic_cost, "--synthetic-cost", 0.0, 10.0, "s"),
-    )
+    objective = _objective_of(arguments, damper)
     with (
         open_executor(arguments.workers, arguments.scheduler) as executor,
         _progress(settings.budget, not arguments.json, "pareto") as progress,
@@ -312,14 +304,7 @@ def run_grid_study(arguments: argparse.Namespace) -> int:
     for beside in (out.with_suffix(".json"), out.with_suffix(".manifest.json")):
         check_output_file(beside, "--out")
     settings = GridSettings.paper(refinement=arguments.refinement)
-    objective = build_objective(
-        arguments.objective,
-        arguments.profile,
-        damper,
-        arguments.seed,
-        arguments.duration,
-        check_range(arguments.synthetic_cost, "--synthetic-cost", 0.0, 10.0, "s"),
-    )
+    objective = _objective_of(arguments, damper)
     total = settings.shape[0] * settings.shape[1]
     with (
         open_executor(arguments.workers, arguments.scheduler) as executor,
