@@ -54,24 +54,24 @@ def _plain_log_y(axes) -> None:
     axes.yaxis.set_minor_formatter(FuncFormatter(lambda value, _: ""))
 
 
-def plot_transmissibility(axes, frame) -> None:
-    """Fig. 5a: carbody acceleration transmissibility (Eq. 22) of each strategy against frequency."""
-    for strategy, x, y in strategy_curves(frame, "transmissibility"):
+def _plot_log_curves(axes, frame, column: str, label: str) -> None:
+    """One log-log curve per strategy of ``column`` against frequency."""
+    for strategy, x, y in strategy_curves(frame, column):
         axes.plot(x, y, **strategy_line_style(strategy))
     _log_frequency_axis(axes)
     axes.set_yscale("log")
-    axes.set_ylabel(TRANSMISSIBILITY_LABEL)
+    axes.set_ylabel(label)
     axes.legend(loc="best", ncol=2)
+
+
+def plot_transmissibility(axes, frame) -> None:
+    """Fig. 5a: carbody acceleration transmissibility (Eq. 22) of each strategy against frequency."""
+    _plot_log_curves(axes, frame, "transmissibility", TRANSMISSIBILITY_LABEL)
 
 
 def plot_kinetic_energy(axes, frame) -> None:
     """Fig. 5b: maximum carbody kinetic energy H_c,max (Eq. 23) against frequency."""
-    for strategy, x, y in strategy_curves(frame, "hc_max_J"):
-        axes.plot(x, y, **strategy_line_style(strategy))
-    _log_frequency_axis(axes)
-    axes.set_yscale("log")
-    axes.set_ylabel(KINETIC_ENERGY_LABEL)
-    axes.legend(loc="best", ncol=2)
+    _plot_log_curves(axes, frame, "hc_max_J", KINETIC_ENERGY_LABEL)
 
 
 def plot_relative_to_soft(axes, frame) -> None:

@@ -61,8 +61,8 @@ STOP_TOLERANCE = "tolerance"
 STOP_CONVERGED = "converged"  # the whole search: every start met its own criteria before the budget ran out
 STOP_INTERRUPTED = "interrupted"
 
-_PENALTY_MARGIN = 1.0  # added to the worst finite value a start has seen, for a failed evaluation
-_PENALTY_WITHOUT_FINITE = 1.0e3  # when the start has seen no finite value yet (L_tos of soft is 2.4)
+PENALTY_MARGIN = 1.0  # added to the worst finite value a start has seen, for a failed evaluation
+PENALTY_WITHOUT_FINITE = 1.0e3  # when the start has seen no finite value yet (L_tos of soft is 2.4)
 
 
 @dataclass(frozen=True)
@@ -602,7 +602,7 @@ def _method_values(records: list[EvaluationRecord], worst_finite: float | None) 
     finite = [record.L_tos for record in records if math.isfinite(record.L_tos)]
     if finite:
         worst_finite = max(finite) if worst_finite is None else max(worst_finite, *finite)
-    penalty = _PENALTY_WITHOUT_FINITE if worst_finite is None else worst_finite + _PENALTY_MARGIN
+    penalty = PENALTY_WITHOUT_FINITE if worst_finite is None else worst_finite + PENALTY_MARGIN
     values = np.array([record.L_tos if math.isfinite(record.L_tos) else penalty for record in records])
     return values, worst_finite
 

@@ -39,6 +39,7 @@ from efclab.fileio import atomic_path, package_versions, read_json_file, write_j
 from efclab.parallel import SerialExecutor
 from efclab.tune.evaluation import EvaluationLog, EvaluationRecord, Evaluator
 from efclab.tune.objective import Objective
+from efclab.tune.optimise import PENALTY_MARGIN, PENALTY_WITHOUT_FINITE
 from efclab.tune.space import PARAMETER_NAMES, SearchSpace
 
 OBJECTIVE_NAMES = ("W_tos", "J_tos", "D_tos")
@@ -256,7 +257,8 @@ def _objective_values(
     if finite:
         batch_worst = np.max(np.array(finite), axis=0)
         worst = batch_worst if worst is None else np.maximum(worst, batch_worst)
-    penalty = np.full(len(OBJECTIVE_NAMES), 1.0e3) if worst is None else worst + 1.0
+    # the tuner's rule for failures (efclab.tune.optimise), per objective
+    penalty = np.full(len(OBJECTIVE_NAMES), PENALTY_WITHOUT_FINITE) if worst is None else worst + PENALTY_MARGIN
     values = np.array(
         [
             [getattr(r.result, name) for name in OBJECTIVE_NAMES] if r.ok and r.result is not None else penalty
