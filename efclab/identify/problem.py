@@ -10,8 +10,9 @@ IPOPT).
 - the measurement model: the force simulated on the test's *unsmoothed* motion is passed through the source's
   moving average when the test says it was smoothed (:mod:`efclab.identify.scoring`);
 - objective: sum over tests of ||F_model - F_measured||^2 / ||F_measured - mean||^2 after the warm-up, so that
-  every test weighs the same in fit-% terms; Gauss–Newton Hessian; a start stops on IPOPT's iteration limit or
-  tolerances only (never on wall time: the result must not depend on the machine's load).
+  every test weighs the same in fit-% terms; the weighted residuals are lifted into variables (lifted
+  Gauss–Newton: a constant Hessian, one constraint Jacobian per iteration); a start stops on IPOPT's iteration
+  limit or tolerances only (never on wall time: the result must not depend on the machine's load).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -96,6 +98,49 @@ def sample_function(substeps: int, sample_time_s: float, compiled: bool = True, 
     return external
 
 
+def _sensitivity_function(substeps: int, sample_time_s: float, free_exponent: bool):
+    """casadi.Function (s, S, motion, parameters) -> (s next, S next, force there, its sensitivity).
+
+    The sample function with its forward sensitivities carried along: S (2 x 13) is d s / d (s0, parameters)
+    of the shooting interval's start state s0 and the 11 packed parameters; S next = (d s'/d s) S + (0, d s'/d p)
+    and the force's row likewise. Chained over an interval (mapaccum), it gives the interval's Jacobian in one
+    pass, with one Jacobian of the sample per sample (CasADi's own derivative of the chain took one per
+    direction: 0.43 s per Jacobian of the shipped fit instead of about 0.06 s).
+    """
+    import casadi
+
+    base = _sample_function(substeps, sample_time_s, free_exponent)
+    state = casadi.SX.sym("state", 2)
+    sensitivity = casadi.SX.sym("sensitivity", 2, 2 + PACKED_PARAMETERS)
+    motion = casadi.SX.sym("motion", 4)
+    packed = casadi.SX.sym("parameters", PACKED_PARAMETERS)
+    next_state, force = base(state, motion, packed)
+    outputs = casadi.vertcat(next_state, force)
+    carried = casadi.mtimes(casadi.jacobian(outputs, state), sensitivity) + casadi.horzcat(
+        casadi.SX(3, 2), casadi.jacobian(outputs, packed)
+    )
+    return casadi.Function(
+        _PLACEHOLDER,
+        [state, sensitivity, motion, packed],
+        [next_state, carried[:2, :], force, carried[2, :]],
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def sensitivity_function(substeps: int, sample_time_s: float, compiled: bool = True, free_exponent: bool = False):
+    """The sensitivity sample function, compiled (cached on disk); CasADi's virtual machine without a compiler."""
+    function = _sensitivity_function(substeps, sample_time_s, free_exponent)
+    if not compiled:
+        return function
+    from efclab.codegen import CompilerSettings, compile_external
+
+    external = compile_external([function], CompilerSettings(flags=("-O2",)), "efclab_identify_sensitivity")
+    if external is None:
+        LOGGER.warning("compiling the Bouc-Wen sensitivity function failed, using CasADi's virtual machine")
+        return function
+    return external
+
+
 def rest_state(displacement_m: float) -> np.ndarray:
     return np.array([0.0, displacement_m / INTERNAL_DISPLACEMENT_SCALE_M])
 
@@ -147,7 +192,6 @@ class HysteresisProblem:
     """The multiple-shooting NLP over a set of prepared sine tests, built once, solved from many starts."""
 
     def __init__(self, tests: Sequence[PreparedTest], settings: HysteresisFitSettings):
-        import casadi
 
         if not tests:
             raise InputError("identify: no sine tests to fit")
@@ -168,18 +212,10 @@ class HysteresisProblem:
         )
         self.scales = scales
         self.law_map = LawParameterisation(settings, scales)
-        interval = settings.shooting_interval
         self.sample_function = sample_function(
             settings.substeps, self.sample_time_s, settings.compiled, settings.fit_exponent
         )
-        chain = self.sample_function.mapaccum(interval)
-
-        theta = casadi.MX.sym("theta", self.law_map.size)
-        variables = [theta]
-        lower_theta, upper_theta = self.law_map.bounds()
-        lower, upper = [lower_theta], [upper_theta]
-        constraints = []
-        residuals = []
+        interval = settings.shooting_interval
         offset = self.law_map.size
         self.blocks: list[TestBlock] = []
         for prepared in tests:
@@ -192,75 +228,178 @@ class HysteresisProblem:
             if intervals < 1:
                 raise InputError(f"{prepared.test.source or prepared.test.name}: too short for one shooting interval")
             end = start + intervals * interval + 1
+            # forces at samples start+1 .. end-1 are simulated; the scored ones after the warm-up and the
+            # moving average's first window
+            relative_rows = np.arange(prepared.first_scored, end) - (start + 1)
+            relative_rows = relative_rows[relative_rows >= prepared.moving_average_samples - 1]
+            measured = prepared.test.force_N[start + 1 + relative_rows]
+            weight = 1.0 / float(np.linalg.norm(measured - measured.mean()))
+            self.blocks.append(TestBlock(prepared, start, intervals, offset, relative_rows, weight))
+            offset += 2 * (intervals + 1)
+        self.residual_offset = offset
+        self.residual_count = int(sum(block.scored_rows.size for block in self.blocks))
+        self.variable_count = offset + self.residual_count
+
+    @functools.cached_property
+    def _nlp(self) -> dict[str, Any]:
+        """The IPOPT solver, its bounds and the residual function; built on the first solve (a process that
+        only draws starts or computes standard errors never pays for it)."""
+        import casadi
+
+        settings, interval = self.settings, self.settings.shooting_interval
+        chain = self.sample_function.mapaccum(interval)
+        theta = casadi.MX.sym("theta", self.law_map.size)
+        variables = [theta]
+        lower_theta, upper_theta = self.law_map.bounds()
+        lower, upper = [lower_theta], [upper_theta]
+        constraints, residuals = [], []
+        # the Jacobian of the constraints, assembled from the sensitivity chains (see _sensitivity_function)
+        sensitivity_chain = sensitivity_function(
+            settings.substeps, self.sample_time_s, settings.compiled, settings.fit_exponent
+        ).mapaccum("sensitivity_chain", interval, 2)
+        directions = 2 + PACKED_PARAMETERS
+        initial_sensitivity = casadi.DM(np.eye(2, directions))
+        # g again from the sensitivity chains (the Jacobian's function returns both), and the Jacobian's blocks
+        sensitive_continuity, sensitive_residuals = [], []
+        jacobian_continuity, residual_by_theta, residual_by_nodes = [], [], []
+        for index, block in enumerate(self.blocks):
+            prepared, start, intervals = block.prepared, block.start, block.intervals
+            end = start + intervals * interval + 1
             x = prepared.displacement_m[start:end]
             v = prepared.velocity_m_per_s[start:end]
             motion = np.vstack([x[:-1], x[1:], v[:-1], v[1:]])
-            nodes = casadi.MX.sym(f"nodes_{len(self.blocks)}", 2, intervals + 1)
+            nodes = casadi.MX.sym(f"nodes_{index}", 2, intervals + 1)
             variables.append(casadi.vec(nodes))
             # z/z_y stays within +-1 on the hysteresis; y/Y within the stroke (plus the drift allowed by k0 = 0)
             lower.append(np.tile([-1.5, -20.0], intervals + 1))
             upper.append(np.tile([1.5, 20.0], intervals + 1))
             packed = pack(self.law_map.parameters_at(theta, prepared.current_A))
+            packed_by_theta = casadi.jacobian(packed, theta)
             end_states, forces = [], []
+            sensitive_ends, sensitive_forces, end_by_node, end_by_packed, force_by_node, force_by_packed = (
+                [],
+                [],
+                [],
+                [],
+                [],
+                [],
+            )
             for m in range(intervals):
-                states_m, forces_m = chain(
-                    nodes[:, m], motion[:, m * interval : (m + 1) * interval], casadi.repmat(packed, 1, interval)
-                )
+                motion_m = motion[:, m * interval : (m + 1) * interval]
+                parameters_m = casadi.repmat(packed, 1, interval)
+                states_m, forces_m = chain(nodes[:, m], motion_m, parameters_m)
                 end_states.append(states_m[:, -1])
                 forces.append(forces_m)
+                states_m, carried, forces_m, force_rows = sensitivity_chain(
+                    nodes[:, m], initial_sensitivity, motion_m, parameters_m
+                )
+                sensitive_ends.append(states_m[:, -1])
+                sensitive_forces.append(forces_m)
+                end_sensitivity = carried[:, -directions:]
+                end_by_node.append(end_sensitivity[:, :2])
+                end_by_packed.append(end_sensitivity[:, 2:])
+                force_sensitivity = casadi.reshape(force_rows, directions, interval).T
+                force_by_node.append(force_sensitivity[:, :2])
+                force_by_packed.append(force_sensitivity[:, 2:])
             constraints.append(casadi.vec(casadi.horzcat(*end_states) - nodes[:, 1:]))
-            forces = casadi.horzcat(*forces)
-            # forces at samples start+1 .. end-1; the simulated force at `start` itself is not needed
-            simulated = casadi.reshape(forces, intervals * interval, 1)
-            relative_rows = np.arange(prepared.first_scored, end) - (start + 1)
-            relative_rows = relative_rows[relative_rows >= prepared.moving_average_samples - 1]
-            measured = prepared.test.force_N[start + 1 + relative_rows]
-            weight = 1.0 / float(np.linalg.norm(measured - measured.mean()))
-            matrix = moving_average_matrix(relative_rows, prepared.moving_average_samples, intervals * interval)
-            predicted = casadi.mtimes(casadi.DM(matrix.tocsc()), simulated)
-            residuals.append(weight * (predicted - measured))
-            self.blocks.append(TestBlock(prepared, start, intervals, offset, relative_rows, weight))
-            offset += 2 * (intervals + 1)
-        self.variable_count = offset
-        self.lower = np.concatenate(lower)
-        self.upper = np.concatenate(upper)
-        w = casadi.vertcat(*variables)
+            sensitive_continuity.append(casadi.vec(casadi.horzcat(*sensitive_ends) - nodes[:, 1:]))
+            simulated = casadi.reshape(casadi.horzcat(*forces), intervals * interval, 1)
+            measured = prepared.test.force_N[start + 1 + block.scored_rows]
+            matrix = casadi.DM(
+                moving_average_matrix(block.scored_rows, prepared.moving_average_samples, intervals * interval).tocsc()
+            )
+            residuals.append(block.weight * (casadi.mtimes(matrix, simulated) - measured))
+            # continuity rows of interval m: d/d node m = S_end[:, :2], d/d node m+1 = -I, d/d theta via packed
+            rows = 2 * intervals
+            by_nodes = casadi.horzcat(casadi.diagcat(*end_by_node), casadi.MX(rows, 2)) - casadi.horzcat(
+                casadi.MX(rows, 2), casadi.MX.eye(rows)
+            )
+            jacobian_continuity.append((casadi.mtimes(casadi.vertcat(*end_by_packed), packed_by_theta), by_nodes))
+            residual_by_theta.append(
+                block.weight * casadi.mtimes(matrix, casadi.mtimes(casadi.vertcat(*force_by_packed), packed_by_theta))
+            )
+            residual_by_nodes.append(
+                block.weight
+                * casadi.mtimes(
+                    matrix, casadi.horzcat(casadi.diagcat(*force_by_node), casadi.MX(intervals * interval, 2))
+                )
+            )
+            sensitive_simulated = casadi.reshape(casadi.horzcat(*sensitive_forces), intervals * interval, 1)
+            sensitive_residuals.append(block.weight * (casadi.mtimes(matrix, sensitive_simulated) - measured))
+        # Lifted Gauss-Newton: the weighted residuals are variables e, tied to the model by equality constraints
+        # e = r(w), and the objective is ||e||^2. The Hessian of the Lagrangian with the constraints' curvature
+        # left out is then constant (2 on e), and IPOPT's KKT system with J_r in the constraints takes exactly
+        # the Gauss-Newton step: one Jacobian of the constraints per iteration is all the derivatives it needs
+        # (the residual form needed J_r three times: for the gradient, the constraints and J^T J; measured on the
+        # shipped tests: 0.65 s instead of 1.0 s per iteration, 63 iterations to converge instead of > 100).
         residual = casadi.vertcat(*residuals)
-        objective = casadi.sumsqr(residual)
+        lifted = casadi.MX.sym("weighted_residuals", self.residual_count)
+        variables.append(lifted)
+        lower.append(np.full(self.residual_count, -np.inf))
+        upper.append(np.full(self.residual_count, np.inf))
+        w = casadi.vertcat(*variables)
         continuity_count = int(sum(c.shape[0] for c in constraints))
+        constraints.append(residual - lifted)
+        equality_count = continuity_count + self.residual_count
+        # the Jacobian of g: columns theta | each test's nodes | e; rows as g (continuity per test, residuals, slopes)
+        node_columns = [2 * (block.intervals + 1) for block in self.blocks]
+        trailing = sum(node_columns) + self.residual_count
+        jacobian_rows, before = [], 0
+        for (by_theta, by_nodes), count in zip(jacobian_continuity, node_columns, strict=True):
+            rows = by_theta.shape[0]
+            jacobian_rows.append(
+                casadi.horzcat(by_theta, casadi.MX(rows, before), by_nodes, casadi.MX(rows, trailing - before - count))
+            )
+            before += count
+        jacobian_rows.append(
+            casadi.horzcat(
+                casadi.vertcat(*residual_by_theta),
+                casadi.diagcat(*residual_by_nodes),
+                -casadi.MX.eye(self.residual_count),
+            )
+        )
+        sensitive_constraints = [*sensitive_continuity, casadi.vertcat(*sensitive_residuals) - lifted]
         if settings.monotone:
-            constraints.append(self.law_map.slopes(theta))
-        self.lower_constraints = np.zeros(int(sum(c.shape[0] for c in constraints)))
-        self.upper_constraints = np.zeros_like(self.lower_constraints)
-        self.upper_constraints[continuity_count:] = np.inf
-        nlp = {"x": w, "f": objective, "g": casadi.vertcat(*constraints)}
-        # Gauss-Newton Hessian 2 J^T J of the objective, the constraints' curvature left out: far cheaper than
-        # the exact second derivatives of every RK4 step, and as good near a small-residual optimum.
-        objective_weight = casadi.MX.sym("objective_weight")
-        multipliers = casadi.MX.sym("multipliers", nlp["g"].shape[0])
-        parameters = casadi.MX.sym("parameters", 0)
-        jacobian = casadi.jacobian(residual, w)
+            slopes = self.law_map.slopes(theta)
+            constraints.append(slopes)
+            sensitive_constraints.append(slopes)
+            jacobian_rows.append(casadi.horzcat(casadi.jacobian(slopes, theta), casadi.MX(slopes.shape[0], trailing)))
+        lower_constraints = np.zeros(int(sum(c.shape[0] for c in constraints)))
+        upper_constraints = np.zeros_like(lower_constraints)
+        upper_constraints[equality_count:] = np.inf
+        nlp = {"x": w, "f": casadi.sumsqr(lifted), "g": casadi.vertcat(*constraints)}
         # With k0 = 0 the internal displacement y does not act on the force: a common shift of a test's y nodes
-        # is then free. A tiny damping on those nodes keeps the Hessian regular without moving the optimum.
-        damping = np.zeros(offset)
+        # is then free. A tiny damping on those nodes (and on theta) keeps the KKT system regular without moving
+        # the optimum.
+        damping = np.zeros(self.variable_count)
         damping[: self.law_map.size] = THETA_DAMPING
         for block in self.blocks:
             damping[block.node_offset + 1 : block.node_offset + 2 * (block.intervals + 1) : 2] = NODE_DAMPING
+        damping[self.residual_offset :] = 1.0
+        objective_weight = casadi.MX.sym("objective_weight")
+        multipliers = casadi.MX.sym("multipliers", nlp["g"].shape[0])
+        parameters = casadi.MX.sym("parameters", 0)
         gauss_newton = casadi.Function(
             "gauss_newton_hessian",
             [w, parameters, objective_weight, multipliers],
-            [
-                casadi.triu(
-                    2.0 * objective_weight * (casadi.mtimes(jacobian.T, jacobian) + casadi.diag(casadi.DM(damping)))
-                )
-            ],
+            [casadi.triu(2.0 * objective_weight * casadi.diag(casadi.DM(damping)))],
             ["x", "p", "lam_f", "lam_g"],
             ["triu_hess_gamma_x_x"],
         )
+        print_level = int(os.environ.get("EFCLAB_IPOPT_PRINT_LEVEL", "0"))  # IPOPT's own log, for profiling
+        jacobian_of_constraints = casadi.Function(
+            "nlp_jac_g",
+            [w, parameters],
+            [casadi.vertcat(*sensitive_constraints), casadi.vertcat(*jacobian_rows)],
+            ["x", "p"],
+            ["g", "jac_g_x"],
+        )
         options = {
             "hess_lag": gauss_newton,
+            "jac_g": jacobian_of_constraints,
             "show_eval_warnings": False,
-            "ipopt.print_level": 0,
+            "ipopt.print_level": print_level,
+            "ipopt.print_timing_statistics": "yes" if print_level else "no",
             "print_time": False,
             "ipopt.sb": "yes",
             "ipopt.max_iter": settings.max_iterations,
@@ -273,7 +412,18 @@ class HysteresisProblem:
         # IPOPT's linear solver runs on CasADi's OpenBLAS, loaded with the plugin: one thread here as in a capped
         # worker (efclab.parallel), so a start gives the same bytes wherever it runs (the KKT systems are small)
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-        self.solver = casadi.nlpsol("bouc_wen_fit", "ipopt", nlp, options)
+        return {
+            "solver": casadi.nlpsol("bouc_wen_fit", "ipopt", nlp, options),
+            "residuals": casadi.Function("weighted_residuals", [w], [residual]),
+            "lower": np.concatenate(lower),
+            "upper": np.concatenate(upper),
+            "lower_constraints": lower_constraints,
+            "upper_constraints": upper_constraints,
+        }
+
+    @property
+    def solver(self) -> Any:
+        return self._nlp["solver"]
 
     def initial_variables(self, theta: np.ndarray) -> np.ndarray:
         """Decision vector for theta with the node states from a simulation from rest (feasible start)."""
@@ -282,6 +432,7 @@ class HysteresisProblem:
         for block in self.blocks:
             states = self._simulate_nodes(theta, block)
             w[block.node_offset : block.node_offset + states.size] = states.T.ravel()
+        w[self.residual_offset :] = np.asarray(self._nlp["residuals"](w), dtype=float).ravel()
         return w
 
     def _simulate_nodes(self, theta: np.ndarray, block: TestBlock) -> np.ndarray:
@@ -301,11 +452,13 @@ class HysteresisProblem:
 
     def solve(self, theta_initial: np.ndarray, start_index: int) -> StartResult:
         began = time.perf_counter()
-        lower, upper = self.lower, self.upper
+        lower, upper = self._nlp["lower"], self._nlp["upper"]
         theta_initial = np.clip(theta_initial, lower[: theta_initial.size] + 1e-6, upper[: theta_initial.size] - 1e-6)
         try:
             w0 = self.initial_variables(theta_initial)
-            solution = self.solver(x0=w0, lbx=lower, ubx=upper, lbg=self.lower_constraints, ubg=self.upper_constraints)
+            solution = self.solver(
+                x0=w0, lbx=lower, ubx=upper, lbg=self._nlp["lower_constraints"], ubg=self._nlp["upper_constraints"]
+            )
             stats = self.solver.stats()
             theta = np.asarray(solution["x"], dtype=float).ravel()[: self.law_map.size]
             objective = float(solution["f"])
