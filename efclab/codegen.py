@@ -24,6 +24,7 @@ import hashlib
 import logging
 import os
 import platform
+import re
 import shutil
 import subprocess
 import tempfile
@@ -69,11 +70,25 @@ def cache_directory() -> Path:
     return Path(override) if override else Path.home() / ".cache" / "efclab"
 
 
+# CasADi's helpers (casadi_fmax, casadi_fmin, casadi_fabs, casadi_sq, ...) are global functions, so in a shared
+# library gcc calls them rather than inlining them, and casadi_fmin/fmax call libm's fmin/fmax, which gcc inlines
+# only under -ffinite-math-only: a closed-loop step made ~250 such calls through the PLT (measured: the exponential
+# EFC loop 17 % faster without them). Here they are static (gcc inlines them) and fmin/fmax are comparisons, one
+# minsd/maxsd each, the same numbers; when an argument is NaN they return the second one where libm's ignore the
+# NaN: a NaN in x is lost exactly as with libm, a NaN in y now propagates.
+_HELPER_DEFINITION = re.compile(r"^casadi_real (casadi_\w+)\(", re.MULTILINE)
+_COMPARISONS = (("  return fmax(x, y);", "  return x>y ? x : y;"), ("  return fmin(x, y);", "  return x<y ? x : y;"))
+
+
 def generated_code(function: casadi.Function) -> str:
-    """C source of ``function`` (renamed to a fixed placeholder, so the code depends only on the maths)."""
+    """C source of ``function`` (renamed to a fixed placeholder, so the code depends only on the maths), its
+    helpers inline and fmin/fmax as comparisons (see :data:`_HELPER_DEFINITION`; CasADi's text otherwise)."""
     generator = casadi.CodeGenerator(f"{PLACEHOLDER_NAME}.c", {"with_header": False})
     generator.add(_renamed(function, PLACEHOLDER_NAME))
-    return generator.dump()
+    code = _HELPER_DEFINITION.sub(r"static inline casadi_real \1(", generator.dump())
+    for original, comparison in _COMPARISONS:
+        code = code.replace(original, comparison, 1)
+    return code
 
 
 def _renamed(function: casadi.Function, name: str) -> casadi.Function:
@@ -249,7 +264,9 @@ def compile_stepper(function: casadi.Function, settings: CompilerSettings | None
 
 # The loop of compile_linear_stepper. The dense linear update is plain C: the matrices are copied once per call into
 # zero-padded blocks of BLOCK rows, and each block of the result is accumulated in registers over all columns (gcc
-# vectorises the fixed-size inner loops without reassociating sums: each row's sum keeps its order).
+# vectorises the fixed-size inner loops without reassociating sums: each row's sum keeps its order). gcc leaves the
+# feedback H r scalar (its partial last block); vectorising it through a padded buffer made the loop 15 % slower:
+# the step writes x_next scalar and a vector load of it cannot be forwarded from those stores.
 _LINEAR_STEPPER_LOOP = """
 #include <stdlib.h>
 #include <string.h>

@@ -12,6 +12,7 @@ from scipy import signal
 
 from efclab.backend import CASADI, NUMPY
 from efclab.errors import InputError
+from efclab.models.damper import mr_damper
 from efclab.models.damper.base import Demand, Measurement
 from efclab.models.damper.mr_damper import (
     CurrentLag,
@@ -201,6 +202,30 @@ def test_the_general_exponent_at_two_agrees_with_the_exact_form():
     law = _law_with(n=2.0 + 1e-9)
     general, _ = simulate_force(MRDamperModel(law=law, lag=PAPER_LAG, force_scale=1.0), time_s, x, v, current)
     np.testing.assert_allclose(general, exact, atol=1e-6 * np.max(np.abs(exact)))
+
+
+@pytest.mark.parametrize("exponent", [1.0, 1.0 + 3.7e-8, 1.5, 3.0, 4.0])
+def test_the_exponent_without_pow_is_the_power_law(exponent):
+    """A number n is simulated by products (n = 1..4) or exp/log, not pow: the rate is Eq. 34's
+    -gamma |u| |z|_e^(n-1) z - xi u |z|_e^n + u written with ** (NumPy), on both back-ends, at z of both signs."""
+    parameters = _law_with(n=exponent).at(NUMPY, 0.4)
+    z = np.array([-8e-5, -1e-6, 0.0, 3e-7, 6e-5])
+    y, x, v = 1e-3, 2e-3, np.array([0.05, -0.02, 0.1, -0.3, 0.2])
+    rate = mr_damper.internal_rate(NUMPY, z, y, x, v, parameters)
+    u = v - rate
+    magnitude = np.sqrt(z * z + mr_damper.EXPONENT_SMOOTHING_M**2)
+    expected = (
+        -parameters.gamma_per_m2 * np.abs(u) * magnitude ** (exponent - 1.0) * z
+        - parameters.xi_per_m2 * u * magnitude**exponent
+        + u
+    )
+    numpy_rate, _ = mr_damper.hysteresis_rates(NUMPY, z, y, x, v, parameters)
+    np.testing.assert_allclose(numpy_rate, expected, rtol=1e-13, atol=0.0)
+    symbols = casadi.SX.sym("z"), casadi.SX.sym("v")
+    function = casadi.Function(
+        "rate", list(symbols), [mr_damper.hysteresis_rates(CASADI, symbols[0], y, x, symbols[1], parameters)[0]]
+    )
+    np.testing.assert_allclose(np.asarray(function(z, v)).ravel(), expected, rtol=1e-13, atol=0.0)
 
 
 @pytest.mark.parametrize("exponent", [1.0, 1.5, 3.0])

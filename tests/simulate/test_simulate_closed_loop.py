@@ -249,6 +249,25 @@ def test_compiled_code_is_cached_and_the_virtual_machine_is_the_fallback(tmp_pat
     assert compile_stepper(step, CompilerSettings(enabled=False)).name == "virtual-machine"
 
 
+def test_compiled_min_max_and_abs_are_libm_s_and_keep_a_nan_of_y(tmp_path, monkeypatch):
+    """The generated helpers are inlined comparisons (codegen): the numbers of fmin/fmax/fabs/clip, a NaN in x lost
+    as with libm (clip of NaN saturates), a NaN in y kept."""
+    monkeypatch.setenv("EFCLAB_CACHE", str(tmp_path / "cache"))
+    x, u, q = casadi.SX.sym("x", 1), casadi.SX.sym("u", 2), casadi.SX.sym("q", 1)
+    a, b = u[0], u[1]
+    outputs = casadi.vertcat(
+        casadi.fmax(a, b), casadi.fmin(a, b), casadi.fabs(a), casadi.fmin(casadi.fmax(a, -1.0), 1.0)
+    )
+    compiled = compile_stepper(casadi.Function("helpers", [x, u, q], [x, outputs]))
+    pairs = np.array([[0.5, -2.0], [-3.0, 0.25], [-0.0, 0.0], [np.inf, 1.0], [7.0, 7.0]])
+    _, result = compiled.run(np.zeros(1), pairs, np.zeros(1))
+    expected = np.column_stack([np.fmax(*pairs.T), np.fmin(*pairs.T), np.abs(pairs[:, 0]), np.clip(pairs[:, 0], -1, 1)])
+    np.testing.assert_array_equal(np.abs(result), np.abs(expected))  # the sign of fmax(-0, 0) is unspecified
+    _, with_nan = compiled.run(np.zeros(1), np.array([[np.nan, 2.0], [2.0, np.nan]]), np.zeros(1))
+    assert with_nan[0, 0] == 2.0 and with_nan[0, 1] == 2.0 and with_nan[0, 3] == -1.0  # NaN in x: as libm
+    assert np.isnan(with_nan[1, 0]) and np.isnan(with_nan[1, 1])  # NaN in y: propagated
+
+
 def test_energy_flow_identities_along_trajectories():
     """dH_c/dt = P_c and a_c * dy_cf/dt = -P_s / m_c (paper Eqs. 12, 15), with the derivatives taken numerically
     from the recorded velocity and the forces from the recorded deflection and damper force."""

@@ -126,10 +126,30 @@ def hysteresis_rates(operations: Operations, z: Any, y: Any, x: Any, v: Any, p: 
     if isinstance(p.n, int | float) and p.n == 2:
         z_rate = -p.gamma_per_m2 * operations.fabs(u) * z * operations.fabs(z) - p.xi_per_m2 * u * z * z + A_FIXED * u
     else:
-        magnitude = operations.sqrt(z * z + EXPONENT_SMOOTHING_M**2)
-        power = magnitude ** (p.n - 1.0)
+        squared = z * z + EXPONENT_SMOOTHING_M**2
+        magnitude = operations.sqrt(squared)
+        power = _smoothed_power(operations, squared, magnitude, p.n - 1.0)
         z_rate = -p.gamma_per_m2 * operations.fabs(u) * power * z - p.xi_per_m2 * u * power * magnitude + A_FIXED * u
     return z_rate, y_rate
+
+
+def _smoothed_power(operations: Operations, squared: Any, magnitude: Any, exponent: Any) -> Any:
+    """|z|_e^e from |z|_e^2 = ``squared`` and |z|_e = ``magnitude``: for a number e in 0..3 (n = 1..4) by products, for
+    any other number exp(e log|z|_e), else (a symbol) by pow. The same value as pow (within rounding; measured
+    identical on the shipped damper): in the compiled loop pow was 26 % of the time, its 18 calls per step
+    slower than exp and log together."""
+    if not isinstance(exponent, int | float):
+        return magnitude**exponent
+    if exponent == 0:
+        return 1.0
+    if exponent == 1:
+        return magnitude
+    if exponent == 2:
+        return squared
+    if exponent == 3:
+        return squared * magnitude
+    log, exp = (np.log, np.exp) if operations.name == "numpy" else (_casadi_log, _casadi_exp)
+    return exp(exponent * log(magnitude))
 
 
 def hysteresis_force(operations: Operations, z: Any, y: Any, x: Any, v: Any, p: HysteresisParameters) -> Any:
@@ -142,6 +162,12 @@ def _casadi_exp(x: Any) -> Any:
     import casadi
 
     return casadi.exp(x)
+
+
+def _casadi_log(x: Any) -> Any:
+    import casadi
+
+    return casadi.log(x)
 
 
 def _polynomial(coefficients: Sequence[float], current: Any) -> Any:
