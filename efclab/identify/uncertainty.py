@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from efclab.identify.problem import HysteresisProblem, pack, rest_state
+from efclab.identify.problem import PACKED_PARAMETERS, HysteresisProblem, pack, rest_state, sensitivity_function
 from efclab.identify.smoothing import moving_average_matrix
 
 
@@ -27,34 +27,38 @@ def standard_errors(
 
     law_map = problem.law_map
     interval = problem.settings.shooting_interval
+    settings = problem.settings
     theta_symbol = casadi.MX.sym("theta", law_map.size)
+    directions = 2 + PACKED_PARAMETERS
     jacobians, residual_blocks = [], []
     for block in problem.blocks:
-        initial = casadi.MX.sym("initial", 2)
-        packed = pack(law_map.parameters_at(theta_symbol, block.prepared.current_A))
         samples = block.intervals * interval
         x = block.prepared.displacement_m[block.start : block.start + samples + 1]
         v = block.prepared.velocity_m_per_s[block.start : block.start + samples + 1]
         motion = np.vstack([x[:-1], x[1:], v[:-1], v[1:]])
-        chain = problem.sample_function.mapaccum(samples)
-        _, forces = chain(initial, motion, casadi.repmat(packed, 1, samples))
-        simulated = casadi.reshape(forces, samples, 1)
-        matrix = moving_average_matrix(block.scored_rows, block.prepared.moving_average_samples, samples)
-        measured = block.prepared.test.force_N[block.start + 1 + block.scored_rows]
-        residual = block.weight * (casadi.mtimes(casadi.DM(matrix.tocsc()), simulated) - measured)
-        function = casadi.Function(
-            "residual",
-            [theta_symbol, initial],
-            [residual, casadi.jacobian(residual, casadi.vertcat(theta_symbol, initial))],
-        )
+        # one chain over the whole test with its sensitivities to (initial state, packed parameters)
+        chain = sensitivity_function(
+            settings.substeps, problem.sample_time_s, settings.compiled, settings.fit_exponent
+        ).mapaccum("test_sensitivity", samples, 2)
+        packed = pack(law_map.parameters_at(theta_symbol, block.prepared.current_A))
+        packed_function = casadi.Function("packed", [theta_symbol], [packed, casadi.jacobian(packed, theta_symbol)])
+        packed_value, packed_by_theta = (np.asarray(value, dtype=float) for value in packed_function(theta))
         # the state the multiple-shooting solution holds at the test's first node (rest if not given)
         if variables is not None:
             start_state = variables[block.node_offset : block.node_offset + 2]
         else:
             start_state = rest_state(x[0])
-        residual_value, jacobian_value = function(theta, start_state)
-        residual_blocks.append(np.asarray(residual_value).ravel())
-        jacobians.append(np.asarray(jacobian_value))
+        _, _, forces, force_rows = chain(
+            start_state, np.eye(2, directions), motion, np.tile(packed_value, (1, samples))
+        )
+        simulated = np.asarray(forces, dtype=float).ravel()
+        sensitivity = np.asarray(force_rows, dtype=float).reshape(samples, directions)
+        matrix = moving_average_matrix(block.scored_rows, block.prepared.moving_average_samples, samples)
+        measured = block.prepared.test.force_N[block.start + 1 + block.scored_rows]
+        residual_blocks.append(block.weight * (matrix @ simulated - measured))
+        by_theta = block.weight * (matrix @ (sensitivity[:, 2:] @ packed_by_theta))
+        by_initial = block.weight * (matrix @ sensitivity[:, :2])
+        jacobians.append(np.hstack([by_theta, by_initial]))
     count = law_map.size
     total_columns = count + 2 * len(problem.blocks)
     rows = sum(j.shape[0] for j in jacobians)
