@@ -22,6 +22,7 @@ import ctypes
 import dataclasses
 import hashlib
 import logging
+import math
 import os
 import platform
 import re
@@ -122,12 +123,42 @@ def cached_library(
     return name, library
 
 
-# The loop of compile_stepper: step k reads the state row k - 1 (x0 for k = 0) and writes row k.
+# Shared by both loops: a state row is implausible if an entry is not finite or one of its first ``bounded`` entries
+# exceeds ``bound`` in magnitude. Step k checks row k - 1, stored a whole step earlier (a vector load of the row
+# the step has just written scalar would stall on store forwarding); the last row is checked after the loop.
+_PLAUSIBILITY_CHECK = """
+#include <math.h>
+static int PLACEHOLDER_implausible(const casadi_real* x, long long bounded, casadi_real bound) {
+  int bad = 0;
+  long long i;
+  for (i = 0; i < bounded; ++i) bad |= !(fabs(x[i]) <= bound);
+  for (i = bounded; i < STATE_SIZE; ++i) bad |= !(x[i] - x[i] == 0.0);
+  return bad;
+}
+"""
+_RUN_ARGUMENTS = """(const casadi_real* x0, const casadi_real* inputs,
+                                         const casadi_real* constants, casadi_real* states, casadi_real* outputs,
+                                         long long steps, long long bounded, casadi_real bound, long long* stopped)"""
+_CHECK_ROW = """
+    if (bounded >= 0 && k > 0
+        && PLACEHOLDER_implausible(states + (k - 1) * STATE_SIZE, bounded, bound)) {
+      *stopped = k - 1;
+      flag = 2;
+      break;
+    }"""
+_CHECK_LAST_ROW = """
+  if (!flag && bounded >= 0 && steps > 0
+      && PLACEHOLDER_implausible(states + (steps - 1) * STATE_SIZE, bounded, bound)) {
+    *stopped = steps - 1;
+    flag = 2;
+  }"""
+
+# The loop of compile_stepper: step k reads the state row k - 1 (x0 for k = 0) and writes row k. Returns 0, 1 if the
+# step function failed, 2 if a state row was implausible (its index in *stopped; bounded < 0: no check), -1 if out
+# of memory.
 _STEPPER_LOOP = """
 #include <stdlib.h>
-CASADI_SYMBOL_EXPORT int PLACEHOLDER_run(const casadi_real* x0, const casadi_real* inputs,
-                                         const casadi_real* constants, casadi_real* states, casadi_real* outputs,
-                                         long long steps) {
+CASADI_SYMBOL_EXPORT int PLACEHOLDER_runRUN_ARGUMENTS {
   const casadi_real* arg[ARGUMENTS];
   casadi_real* res[RESULTS];
   casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * (INTEGER_WORK + 1));
@@ -140,6 +171,7 @@ CASADI_SYMBOL_EXPORT int PLACEHOLDER_run(const casadi_real* x0, const casadi_rea
     return -1;
   }
   for (k = 0; k < steps; ++k) {
+CHECK_ROW
     arg[0] = k == 0 ? x0 : states + (k - 1) * STATE_SIZE;
     arg[1] = inputs + k * INPUT_SIZE;
     arg[2] = constants;
@@ -150,11 +182,37 @@ CASADI_SYMBOL_EXPORT int PLACEHOLDER_run(const casadi_real* x0, const casadi_rea
       break;
     }
   }
+CHECK_LAST_ROW
   free(iw);
   free(w);
   return flag;
 }
 """
+
+
+class ImplausibleStateError(ArithmeticError):
+    """A stepper's state became implausible (see ``bound`` of :meth:`Stepper.run`).
+
+    Attributes
+    ----------
+    row : the index of the first implausible row of the states (the state after step ``row``)
+    """
+
+    def __init__(self, row: int):
+        super().__init__(f"implausible state after step {row}")
+        self.row = row
+
+
+def first_implausible_row(states: np.ndarray, bound: tuple[int, float]) -> int | None:
+    """The first row of ``states`` with an entry not finite or one of its first bound[0] beyond bound[1] in
+    magnitude, or None: the compiled loops' check (:data:`_PLAUSIBILITY_CHECK`) in NumPy."""
+    bounded, limit = bound
+    with np.errstate(invalid="ignore", over="ignore"):
+        # One pass each: a sum is finite iff every entry is (or it overflowed: then the exact check below runs).
+        if np.isfinite(states.sum()) and (bounded == 0 or np.abs(states[:, :bounded]).max() <= limit):
+            return None
+        bad = ~np.all(np.isfinite(states), axis=1) | ~np.all(np.abs(states[:, :bounded]) <= limit, axis=1)
+    return int(np.argmax(bad)) if np.any(bad) else None
 
 
 class Stepper:
@@ -183,11 +241,15 @@ class Stepper:
         constants: np.ndarray,
         states: np.ndarray | None = None,
         outputs: np.ndarray | None = None,
+        bound: tuple[int, float] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """States after each step (steps x state_size) and outputs of each step (steps x output_size).
 
         ``inputs``: steps x input_size, one row per step; ``constants``: the q of every step. ``states`` and
         ``outputs``, if given, are C-contiguous float arrays of those shapes that receive the results (no copy).
+        ``bound`` = (size, limit): stop at the first state with an entry not finite or one of its first ``size``
+        entries beyond ``limit`` in magnitude, raising :class:`ImplausibleStateError` (checked in the compiled
+        loop as it runs, where the state is in cache; the rows after that one are then undefined).
         """
         x0 = np.ascontiguousarray(x0, dtype=float)
         inputs = np.ascontiguousarray(inputs, dtype=float)
@@ -205,12 +267,29 @@ class Stepper:
                 raise ValueError(f"stepper {self.name}: an output array must be C-contiguous float64 {(steps, size)}")
             targets.append(given)
         states, outputs = targets
+        if bound is not None and not (0 <= bound[0] <= self.state_size):
+            raise ValueError(f"stepper {self.name}: a bound on {bound[0]} of {self.state_size} state entries")
         if self._run is None:
             states[...], outputs[...] = self._run_on_virtual_machine(x0, inputs, constants)
+            row = None if bound is None else first_implausible_row(states, bound)
+            if row is not None:
+                raise ImplausibleStateError(row)
             return states, outputs
+        bounded, limit = (-1, math.inf) if bound is None else (int(bound[0]), float(bound[1]))
+        stopped = ctypes.c_longlong(-1)
         flag = self._run(
-            x0.ctypes.data, inputs.ctypes.data, constants.ctypes.data, states.ctypes.data, outputs.ctypes.data, steps
+            x0.ctypes.data,
+            inputs.ctypes.data,
+            constants.ctypes.data,
+            states.ctypes.data,
+            outputs.ctypes.data,
+            steps,
+            bounded,
+            limit,
+            ctypes.byref(stopped),
         )
+        if flag == 2:
+            raise ImplausibleStateError(int(stopped.value))
         if flag != 0:
             raise RuntimeError(f"compiled stepper {self.name} failed (code {flag})")
         return states, outputs
@@ -256,7 +335,7 @@ def compile_stepper(function: casadi.Function, settings: CompilerSettings | None
         "INPUT_SIZE": function.numel_in(1),
         "OUTPUT_SIZE": function.numel_out(1),
     }
-    loop = _STEPPER_LOOP.replace("PLACEHOLDER", PLACEHOLDER_NAME)
+    loop = _loop_code(_STEPPER_LOOP)
     for key, value in sizes.items():
         loop = loop.replace(key, str(int(value)))
     return _loaded_stepper(function, cached_library(generated_code(function) + loop, settings))
@@ -270,9 +349,7 @@ def compile_stepper(function: casadi.Function, settings: CompilerSettings | None
 _LINEAR_STEPPER_LOOP = """
 #include <stdlib.h>
 #include <string.h>
-CASADI_SYMBOL_EXPORT int PLACEHOLDER_run(const casadi_real* x0, const casadi_real* inputs,
-                                         const casadi_real* constants, casadi_real* states, casadi_real* outputs,
-                                         long long steps) {
+CASADI_SYMBOL_EXPORT int PLACEHOLDER_runRUN_ARGUMENTS {
   const casadi_real* arg[ARGUMENTS];
   casadi_real* res[RESULTS];
   const casadi_real* transition = constants + STEP_CONSTANTS;
@@ -301,6 +378,7 @@ CASADI_SYMBOL_EXPORT int PLACEHOLDER_run(const casadi_real* x0, const casadi_rea
   for (j = 0; j < COUPLING_SIZE; ++j)
     memcpy(back_gain + j * LINEAR_ROWS, coupling_gain + j * LINEAR_SIZE, sizeof(casadi_real) * LINEAR_SIZE);
   for (k = 0; k < steps; ++k) {
+CHECK_ROW
     const casadi_real* x = k == 0 ? x0 : states + (k - 1) * STATE_SIZE;
     const casadi_real* u = inputs + k * INPUT_SIZE;
     casadi_real* x_next = states + k * STATE_SIZE;
@@ -339,6 +417,7 @@ CASADI_SYMBOL_EXPORT int PLACEHOLDER_run(const casadi_real* x0, const casadi_rea
       for (i = 0; i < rows; ++i) x_next[b + i] += sum[i];
     }
   }
+CHECK_LAST_ROW
   free(iw);
   free(w);
   free(free_gain);
@@ -412,10 +491,16 @@ def compile_linear_stepper(
         "LINEAR_INPUTS": linear_inputs,
         "COUPLING_SIZE": step.numel_out(2),
     }
-    loop = _LINEAR_STEPPER_LOOP.replace("PLACEHOLDER", PLACEHOLDER_NAME)
+    loop = _loop_code(_LINEAR_STEPPER_LOOP)
     for key, value in sizes.items():
         loop = loop.replace(key, str(int(value)))
     return _loaded_stepper(function, cached_library(generated_code(step) + loop, settings))
+
+
+def _loop_code(loop: str) -> str:
+    """A loop's C with the plausibility check and the shared signature in place (sizes still to substitute)."""
+    loop = loop.replace("RUN_ARGUMENTS", _RUN_ARGUMENTS).replace("CHECK_LAST_ROW", _CHECK_LAST_ROW)
+    return (_PLAUSIBILITY_CHECK + loop.replace("CHECK_ROW", _CHECK_ROW)).replace("PLACEHOLDER", PLACEHOLDER_NAME)
 
 
 def _loaded_stepper(function: casadi.Function, built: tuple[str, Path] | None) -> Stepper:
@@ -429,7 +514,7 @@ def _loaded_stepper(function: casadi.Function, built: tuple[str, Path] | None) -
         logger.warning("loading %s failed, using CasADi's virtual machine instead: %s", library, error)
         return Stepper(function, "virtual-machine", None)
     run.restype = ctypes.c_int
-    run.argtypes = [ctypes.c_void_p] * 5 + [ctypes.c_longlong]
+    run.argtypes = [ctypes.c_void_p] * 5 + [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double, ctypes.c_void_p]
     logger.debug("loaded compiled stepper %s", library)
     return Stepper(function, name, run)
 

@@ -43,7 +43,14 @@ import casadi
 import numpy as np
 
 from efclab.backend import CASADI, rk4_steps
-from efclab.codegen import CompilerSettings, Stepper, compile_linear_stepper, compile_stepper
+from efclab.codegen import (
+    CompilerSettings,
+    ImplausibleStateError,
+    Stepper,
+    compile_linear_stepper,
+    compile_stepper,
+    first_implausible_row,
+)
 from efclab.control.base import Strategy
 from efclab.errors import InputError, SimulationDivergedError
 from efclab.models.damper.base import DamperModel, Demand, Measurement
@@ -66,7 +73,7 @@ class SimulationSettings:
     control_step_s : the controller's sample time, s (1 kHz by default, as the paper's HIL)
     substeps : RK4 substeps per control step (4 x 0.25 ms by default): of the whole closed loop with
         ``integrator="rk4"``, of the dampers' own states only with ``"exponential"``
-    chunk_steps : control steps per call of the compiled loop; divergence is checked after each chunk
+    chunk_steps : control steps per call of the compiled loop (which checks every state for divergence as it runs)
     state_limit : a vehicle coordinate or velocity beyond this (m, rad, m/s, rad/s) counts as diverged
     compiler : how the step is compiled
     integrator : ``"rk4"``: classical RK4 of vehicle and dampers together; ``"exponential"``: the linear
@@ -717,11 +724,14 @@ class CompiledSimulator:
         all_states = np.empty((steps + 1, loop.state_size))
         all_states[0] = state
         outputs = np.empty((steps, len(loop.output_names)))
+        bound = (2 * loop.vehicle.size, loop.settings.state_limit)
         for first in range(0, steps, chunk):
             stop = min(first + chunk, steps)
             states = all_states[first + 1 : stop + 1]
-            self.stepper.run(all_states[first], inputs[first:stop], constants, states, outputs[first:stop])
-            check_divergence(loop, states, first, loop.settings.control_step_s)
+            try:
+                self.stepper.run(all_states[first], inputs[first:stop], constants, states, outputs[first:stop], bound)
+            except ImplausibleStateError as error:
+                raise divergence_error(loop, first + error.row + 1) from None
         return simulation_result(
             loop, all_states[:steps], outputs, all_states[steps].copy(), parameter_vector, "compiled"
         )
@@ -758,23 +768,21 @@ class CompiledSimulator:
 
 
 def check_divergence(loop: ClosedLoop, block: np.ndarray, first_step: int, dt: float) -> None:
-    """Raise if any state of ``block`` (the states after steps first_step, first_step + 1, ...) is implausible."""
-    vehicle_size = 2 * loop.vehicle.size
-    with np.errstate(invalid="ignore", over="ignore"):
-        # One pass each: a sum is finite iff every entry is (or it overflowed: then the exact check below runs).
-        plausible = np.isfinite(block.sum()) and np.abs(block[:, :vehicle_size]).max() <= loop.settings.state_limit
-    if plausible:
-        return
-    bad = ~np.all(np.isfinite(block), axis=1) | (
-        np.max(np.abs(np.nan_to_num(block[:, :vehicle_size], nan=np.inf)), axis=1) > loop.settings.state_limit
+    """Raise if any state of ``block`` (the states after steps first_step, first_step + 1, ...) is implausible:
+    not finite, or a vehicle coordinate or velocity beyond ``state_limit`` (the compiled loop's own check)."""
+    row = first_implausible_row(block, (2 * loop.vehicle.size, loop.settings.state_limit))
+    if row is not None:
+        raise divergence_error(loop, first_step + row + 1, dt)
+
+
+def divergence_error(loop: ClosedLoop, steps: int, dt: float | None = None) -> SimulationDivergedError:
+    """The error of a run whose state became implausible after ``steps`` control steps."""
+    dt = loop.settings.control_step_s if dt is None else dt
+    return SimulationDivergedError(
+        f"closed-loop state non-finite or beyond {loop.settings.state_limit} (SI) "
+        f"with strategies {', '.join(s.name for s in loop.strategies)}",
+        time_s=steps * dt,
     )
-    if np.any(bad):
-        index = int(np.argmax(bad))
-        raise SimulationDivergedError(
-            f"closed-loop state non-finite or beyond {loop.settings.state_limit} (SI) "
-            f"with strategies {', '.join(s.name for s in loop.strategies)}",
-            time_s=(first_step + index + 1) * dt,
-        )
 
 
 def simulation_result(

@@ -7,6 +7,7 @@ import casadi
 import numpy as np
 import pytest
 
+from efclab.codegen import ImplausibleStateError
 from efclab.control.sensing import SensingChain, SensingSettings
 from efclab.control.strategies import make_strategy
 from efclab.errors import InputError, SimulationDivergedError
@@ -266,6 +267,30 @@ def test_compiled_min_max_and_abs_are_libm_s_and_keep_a_nan_of_y(tmp_path, monke
     _, with_nan = compiled.run(np.zeros(1), np.array([[np.nan, 2.0], [2.0, np.nan]]), np.zeros(1))
     assert with_nan[0, 0] == 2.0 and with_nan[0, 1] == 2.0 and with_nan[0, 3] == -1.0  # NaN in x: as libm
     assert np.isnan(with_nan[1, 0]) and np.isnan(with_nan[1, 1])  # NaN in y: propagated
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_a_stepper_stops_at_the_first_implausible_state(enabled):
+    """x doubles each step; the bound (first entry within 100) stops it at x = 128, compiled or on the virtual
+    machine; a NaN in an unbounded entry stops it too; no bound, no check."""
+    x, u, q = casadi.SX.sym("x", 2), casadi.SX.sym("u", 1), casadi.SX.sym("q", 1)
+    stepper = compile_stepper(
+        casadi.Function("doubling", [x, u, q], [casadi.vertcat(2 * x[0], x[1] + u), x[0]]),
+        CompilerSettings(enabled=enabled),
+    )
+    inputs = np.zeros((10, 1))
+    with pytest.raises(ImplausibleStateError) as caught:
+        stepper.run(np.array([1.0, 0.0]), inputs, np.zeros(1), bound=(1, 100.0))
+    assert caught.value.row == 6  # the state after step 6 is 2^7 = 128
+    states, _ = stepper.run(np.array([1.0, 0.0]), inputs, np.zeros(1))
+    assert states[-1, 0] == 1024.0
+    inputs[3] = np.nan
+    with pytest.raises(ImplausibleStateError) as caught:
+        stepper.run(np.array([1e-3, 0.0]), inputs, np.zeros(1), bound=(1, 100.0))
+    assert caught.value.row == 3
+    with pytest.raises(ImplausibleStateError) as caught:  # the last row is checked too
+        stepper.run(np.array([1.0, 0.0]), np.zeros((7, 1)), np.zeros(1), bound=(1, 100.0))
+    assert caught.value.row == 6
 
 
 def test_energy_flow_identities_along_trajectories():
