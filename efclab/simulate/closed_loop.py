@@ -310,6 +310,15 @@ class ClosedLoop:
         track_inputs : (steps + 1) x m samples of every track input on the control grid, m
         noise : steps x dampers x 4 measurement noise (acceleration m/s^2, velocity m/s, deflection m, rate m/s)
         """
+        track, noise_matrix = self.checked_inputs(track_inputs, noise)
+        return self.input_block(
+            track, noise_matrix, 0, track.shape[0] - 1, np.empty((track.shape[0] - 1, self.input_size))
+        )
+
+    def checked_inputs(
+        self, track_inputs: np.ndarray, noise: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """(track, noise as steps x channels or None), validated (see :meth:`input_rows`)."""
         track = np.asarray(track_inputs, dtype=float)
         m = len(self.vehicle.track_input_names)
         if track.ndim != 2 or track.shape[1] != m or track.shape[0] < 2:
@@ -317,19 +326,23 @@ class ClosedLoop:
         if not np.all(np.isfinite(track)):
             raise InputError("track inputs contain NaN or infinite values")
         steps = track.shape[0] - 1
-        channels = len(MEASUREMENT_CHANNELS) * self.vehicle.damper_count
         if noise is None:
-            noise_matrix = 0.0
-        else:
-            noise = np.asarray(noise, dtype=float)
-            expected = (steps, self.vehicle.damper_count, len(MEASUREMENT_CHANNELS))
-            if noise.shape != expected:
-                raise InputError(f"measurement noise must have shape {expected}, got {noise.shape}")
-            if not np.all(np.isfinite(noise)):
-                raise InputError("measurement noise contains NaN or infinite values")
-            noise_matrix = noise.reshape(steps, channels)
-        rows = np.empty((steps, 2 * m + channels))
-        rows[:, :m], rows[:, m : 2 * m], rows[:, 2 * m :] = track[:-1], track[1:], noise_matrix
+            return track, None
+        noise = np.asarray(noise, dtype=float)
+        expected = (steps, self.vehicle.damper_count, len(MEASUREMENT_CHANNELS))
+        if noise.shape != expected:
+            raise InputError(f"measurement noise must have shape {expected}, got {noise.shape}")
+        if not np.all(np.isfinite(noise)):
+            raise InputError("measurement noise contains NaN or infinite values")
+        return track, noise.reshape(steps, len(MEASUREMENT_CHANNELS) * self.vehicle.damper_count)
+
+    def input_block(
+        self, track: np.ndarray, noise: np.ndarray | None, first: int, stop: int, rows: np.ndarray
+    ) -> np.ndarray:
+        """The input rows of steps first..stop - 1 written into ``rows`` (stop - first rows)."""
+        m = track.shape[1]
+        rows[:, :m], rows[:, m : 2 * m] = track[first:stop], track[first + 1 : stop + 1]
+        rows[:, 2 * m :] = 0.0 if noise is None else noise[first:stop]
         return rows
 
     # ------------------------------------------------------------------------------------- symbolic step
@@ -712,24 +725,28 @@ class CompiledSimulator:
         SimulationDivergedError : the state became non-finite or left ``state_limit``
         """
         loop = self.loop
-        inputs = loop.input_rows(track_inputs, noise)
+        track, noise_matrix = loop.checked_inputs(track_inputs, noise)
         parameter_vector = loop.parameter_vector(parameters)
         constants = loop.constants(parameter_vector)
         state = loop.initial_state() if initial_state is None else np.asarray(initial_state, dtype=float).copy()
         if state.shape != (loop.state_size,):
             raise InputError(f"initial state must have {loop.state_size} entries, got shape {state.shape}")
-        steps = inputs.shape[0]
+        steps = track.shape[0] - 1
         chunk = loop.settings.chunk_steps
         # Row k of all_states is the state at t_k; a chunk writes the states after its steps.
         all_states = np.empty((steps + 1, loop.state_size))
         all_states[0] = state
         outputs = np.empty((steps, len(loop.output_names)))
         bound = (2 * loop.vehicle.size, loop.settings.state_limit)
+        # The input rows chunk by chunk in one small buffer: the whole run's (3.8 MB for 20 s) cost more in
+        # first-touch page faults than the loop's work on them (measured 3-7 ms of a 40 ms run).
+        buffer = np.empty((min(chunk, steps), loop.input_size))
         for first in range(0, steps, chunk):
             stop = min(first + chunk, steps)
             states = all_states[first + 1 : stop + 1]
+            inputs = loop.input_block(track, noise_matrix, first, stop, buffer[: stop - first])
             try:
-                self.stepper.run(all_states[first], inputs[first:stop], constants, states, outputs[first:stop], bound)
+                self.stepper.run(all_states[first], inputs, constants, states, outputs[first:stop], bound)
             except ImplausibleStateError as error:
                 raise divergence_error(loop, first + error.row + 1) from None
         return simulation_result(
