@@ -86,6 +86,21 @@ def test_numpy_and_casadi_back_ends_agree(damper):
         assert damper.force(NUMPY, state, x, v, i) == pytest.approx(float(force), rel=1e-10)
 
 
+def test_linear_states_are_the_lag_and_nothing_else(damper):
+    """linear_states() (the exponential integrator's exact lag) is the derivative's lag part, s' = A s + b c, and
+    those states' rates depend on nothing else."""
+    first, matrix, gain = damper.linear_states()
+    generator = np.random.default_rng(3)
+    for _ in range(5):
+        state = generator.normal(size=damper.state_size) * np.array([1e-4, 1e-3] + [0.5] * damper.lag.state_size)
+        command = generator.uniform(0.0, 1.0)
+        rate = damper.derivative(NUMPY, state, generator.normal() * 1e-3, generator.normal() * 0.1, command)
+        np.testing.assert_allclose(rate[first:], matrix @ state[first:] + gain * command, rtol=1e-12, atol=1e-12)
+    symbols = casadi.SX.sym("s", damper.state_size)
+    lag_rate = damper.derivative(CASADI, symbols, casadi.SX.sym("x"), casadi.SX.sym("v"), 0.3)[first:]
+    assert not casadi.depends_on(lag_rate, symbols[:first])
+
+
 def test_z_dynamics_have_finite_derivatives_at_rest(damper):
     """|z|^(n-1) z would give NaN derivatives at z = 0; z|z| does not."""
     state = casadi.SX.sym("state", damper.state_size)

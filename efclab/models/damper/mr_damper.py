@@ -504,6 +504,18 @@ class MRDamperModel(DamperModel):
     def command_delay_s(self) -> float:
         return self.lag.delay_s
 
+    def linear_states(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """(2, A, b): the lag's states, state[2:], follow s' = A s + b i_cmd on their own (A in 1/s, b in 1/s):
+        the exponential integrator advances them exactly (:func:`efclab.simulate.closed_loop`)."""
+        order = self.lag.order
+        matrix, gain = np.zeros((order, order)), np.zeros(order)
+        for k, time_constant in enumerate(self.lag.pole_time_constants_s):
+            matrix[k, k] = -1.0 / time_constant
+            if k > 0:
+                matrix[k, k - 1] = 1.0 / time_constant
+        gain[0] = 1.0 / self.lag.pole_time_constants_s[0]
+        return 2, matrix, gain
+
     def effective_current(self, operations: Operations, state: Any, command: Any) -> Any:
         """The lag's output, clipped to 0–1 A: the current the hysteresis parameters follow, A."""
         lag_states = [state[2 + k] for k in range(self.lag.state_size)]
