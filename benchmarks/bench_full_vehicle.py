@@ -4,13 +4,13 @@ Prints, measured in this one run on one core (CPU time of the process beside wal
 
 - the real-time factor of one 20 s EFC run on both bogies (paper HIL settings) with today's RK4 loop (the
   substeps of the evaluation's rule) and with the exponential integrator (the vehicle exact over the step, the MR
-  damper's states by RK4 substeps; efclab.simulate.exponential), their ratio, and the target (>= 1000x real time
-  per core);
+  damper's Bouc-Wen states by RK4 substeps, its current lag exact; efclab.simulate.exponential), their ratio, and
+  the target (>= 1000x real time per core);
 - the RK4 loop against the plain NumPy reference of the same closed loop (2 s of it, scaled: the same model);
 - accuracy: every index (Sperling, jerk, deflection, track shift force) of the four paper conditions x seven
   strategies with each integrator against a 12-substep RK4 reference, the largest relative difference per index
-  and integrator, the switching strategies ADD and SH-ADD stated apart (their switching instants move with any
-  change of the integration), against the target of 0.1 %.
+  and integrator, the switching strategies ADD and SH-ADD and the on-off SH stated apart (their switching
+  instants move with any change of the integration), against the target of 0.1 %.
 
 The closed loop is the evaluation's (efclab.simulate.loop_cache, full_vehicle_runs): the calibrated random track
 (seed 0), the 30 Hz Butterworth sensing chain, 1 ms control step, the identified MR damper (``--damper FILE`` for
@@ -40,7 +40,17 @@ from efclab.simulate.reference import simulate_reference  # noqa: E402
 REAL_TIME_TARGET = 1000.0
 ACCURACY_TARGET = 1e-3
 REFERENCE_SUBSTEPS = 12
-SWITCHING = ("add", "shadd")
+# The on-off laws, stated apart: their switching instants move with any change of the integration. The issue
+# names ADD and SH-ADD; SH (on-off skyhook, Eq. 10) is one too, and on the damper 655b3eb2 it shows it (3.9e-4
+# with RK4 x 2, 2.7e-3 with the exponential loop, the same before and after the issue-15 speed work).
+GROUPS = {"ADD, SH-ADD": ("add", "shadd"), "SH": ("sh",)}
+
+
+def group_of(strategy: str) -> str:
+    """The accuracy group of a strategy: an on-off group of :data:`GROUPS`, else the continuous laws."""
+    return next((label for label, members in GROUPS.items() if strategy in members), "soft, hard, PDD, EFC")
+
+
 INTEGRATORS = ("rk4", "exponential")
 
 
@@ -148,7 +158,7 @@ def operations(damper) -> None:
 def accuracy(damper, run_settings, condition_list, strategies) -> None:
     """Each integrator's indices against the 12-substep RK4 reference, the largest relative difference."""
     reference_settings = dataclasses.replace(run_settings, integrator="rk4", substeps=REFERENCE_SUBSTEPS)
-    worst: dict[tuple[str, bool, str], tuple[float, str]] = {}
+    worst: dict[tuple[str, str, str], tuple[float, str]] = {}
     cpu: dict[str, float] = {name: 0.0 for name in (*INTEGRATORS, "reference")}
     for profile, speed_km_per_h in condition_list:
         for strategy in strategies:
@@ -166,7 +176,7 @@ def accuracy(damper, run_settings, condition_list, strategies) -> None:
                 cpu[integrator] += time.process_time() - started
                 for name in evaluation_settings.INDEX_NAMES:
                     error = abs(indices.index(name) / truth.index(name) - 1.0)
-                    key = (integrator, strategy in SWITCHING, name)
+                    key = (integrator, group_of(strategy), name)
                     if error >= worst.get(key, (-1.0, ""))[0]:
                         worst[key] = (error, f"{strategy} {profile} {speed_km_per_h:g}")
     print(
@@ -176,11 +186,10 @@ def accuracy(damper, run_settings, condition_list, strategies) -> None:
         f"included): " + ", ".join(f"{name} {seconds:.1f}" for name, seconds in cpu.items())
     )
     for integrator in INTEGRATORS:
-        for switching in (False, True):
-            group = [k for k in worst if k[0] == integrator and k[1] == switching]
+        for label in ("soft, hard, PDD, EFC", *GROUPS):
+            group = [k for k in worst if k[0] == integrator and k[1] == label]
             if not group:
                 continue
-            label = "ADD, SH-ADD" if switching else "the others"
             cells = ", ".join(f"{k[2]} {worst[k][0]:.2e} ({worst[k][1]})" for k in group)
             largest = max(worst[k][0] for k in group)
             verdict = "met" if largest <= ACCURACY_TARGET else "NOT met"
