@@ -425,7 +425,10 @@ CHECK_LAST_ROW
   return flag;
 }
 """
-LINEAR_BLOCK_ROWS = 16  # rows of a block of the dense update: 4 AVX2 registers of accumulators
+# Rows of a block of the dense update: 8 AVX2 registers of accumulators. Each column adds one FMA to every
+# accumulator, so a block of 16 rows waited on the FMA latency: the 63 x 58 free response alone took 0.37 us a step,
+# 0.25 us with 32 rows (64: the same; the EFC loop 4 % faster, measured in C on this machine).
+LINEAR_BLOCK_ROWS = 32
 
 
 def linear_stepper_function(step: casadi.Function, linear_size: int, linear_inputs: int) -> casadi.Function:
