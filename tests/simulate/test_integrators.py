@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 import scipy.integrate
+import scipy.linalg
 
 from efclab.codegen import CompilerSettings
 from efclab.control.strategies import make_strategy
@@ -227,6 +228,25 @@ def test_full_vehicle_with_the_mr_damper_agrees_with_rk4():
     fine, exponential = results
     for name in (evaluation_settings.FRONT_FLOOR_ACCELERATION, "damper_1_force_N", "damper_2_deflection_m"):
         assert np.max(np.abs(exponential[name] - fine[name])) < 1e-4 * np.max(np.abs(fine[name])), name
+
+
+def test_the_exponential_loop_advances_the_current_lag_exactly():
+    """The MR damper's lag states (MRDamperModel.linear_states) follow s(t + h) = e^{Ah} s(t) + (integral) b i
+    from step to step, i the applied (delayed, held) command, to rounding (1e-16): exact, not RK4 (5e-7 off here)."""
+    damper = _mr_damper()
+    loop = ClosedLoop(VEHICLE, [damper], [make_strategy("sh")], settings=EXPONENTIAL)
+    result = CompiledSimulator(loop).simulate(_track(VEHICLE, 1.2, 0.6))
+    first, matrix, gain = damper.linear_states()
+    order = matrix.shape[0]
+    columns = [loop.state_names.index(f"damper_1_state_{first + k}") for k in range(order)]
+    lag = np.vstack([result.states[:, columns], result.final_state[columns]])
+    applied = result["damper_1_applied_current_A"]
+    assert np.ptp(applied) > 0.5  # SH switched the current: the lag has transients to follow
+    block = np.zeros((order + 1, order + 1))
+    block[:order, :order], block[:order, order] = matrix, gain
+    propagator = scipy.linalg.expm(block * loop.settings.control_step_s)
+    predicted = lag[:-1] @ propagator[:order, :order].T + applied[:, None] * propagator[:order, order]
+    assert np.max(np.abs(predicted - lag[1:])) < 1e-13 * np.max(np.abs(lag))
 
 
 def test_an_exponential_evaluation_faster_than_its_substeps_is_rerun(monkeypatch):
