@@ -10,9 +10,9 @@ IPOPT).
 - the measurement model: the force simulated on the test's *unsmoothed* motion is passed through the source's
   moving average when the test says it was smoothed (:mod:`efclab.identify.scoring`);
 - objective: sum over tests of ||F_model - F_measured||^2 / ||F_measured - mean||^2 after the warm-up, so that
-  every test weighs the same in fit-% terms; the weighted residuals are lifted into variables (lifted
-  Gauss–Newton: a constant Hessian, one constraint Jacobian per iteration); a start stops on IPOPT's iteration
-  limit or tolerances only (never on wall time: the result must not depend on the machine's load).
+  every test weighs the same in fit-% terms; Gauss–Newton Hessian 2 JᵀJ, gradient 2 Jᵀr and the constraints'
+  Jacobian from one evaluation of compiled forward-sensitivity chains per iterate; a start stops on IPOPT's
+  iteration limit or tolerances only (never on wall time: the result must not depend on the machine's load).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import casadi
 import numpy as np
 
 from efclab.backend import CASADI
@@ -105,7 +106,7 @@ def _sensitivity_function(substeps: int, sample_time_s: float, free_exponent: bo
     of the shooting interval's start state s0 and the 11 packed parameters; S next = (d s'/d s) S + (0, d s'/d p)
     and the force's row likewise. Chained over an interval (mapaccum), it gives the interval's Jacobian in one
     pass, with one Jacobian of the sample per sample (CasADi's own derivative of the chain took one per
-    direction: 0.43 s per Jacobian of the shipped fit instead of about 0.06 s).
+    direction).
     """
     import casadi
 
@@ -188,6 +189,73 @@ class StartResult:
     variables: np.ndarray | None = None  # the whole decision vector at the end (theta and node states)
 
 
+class _Callback(casadi.Callback):
+    """One derivative of :class:`_GaussNewtonCallbacks` for IPOPT (``scaled``: times the objective weight)."""
+
+    def __init__(self, name, cache, inputs, outputs, scaled):
+        casadi.Callback.__init__(self)
+        self.cache, self.inputs, self.outputs, self.scaled = cache, inputs, outputs, scaled
+        self.construct(name, {})
+
+    def get_n_in(self):
+        return len(self.inputs)
+
+    def get_n_out(self):
+        return len(self.outputs)
+
+    def get_name_in(self, i):
+        return self.inputs[i][0]
+
+    def get_name_out(self, i):
+        return self.outputs[i][0]
+
+    def get_sparsity_in(self, i):
+        return self.inputs[i][1]
+
+    def get_sparsity_out(self, i):
+        return self.cache.sparsity(self.outputs[i][1])
+
+    def eval(self, arguments):
+        values = self.cache.at(arguments[0])
+        results = [values[index] for _, index in self.outputs]
+        return [arguments[2] * r for r in results] if self.scaled else results
+
+
+class _GaussNewtonCallbacks:
+    """IPOPT's gradient, constraint Jacobian and Hessian sharing one evaluation of ``derivatives (w) -> (f,
+    grad f, g, J_g, triu H)`` per point (cached on the point's bytes: IPOPT asks for the three at the same point
+    one after the other, and each would run the sensitivity chains again)."""
+
+    def __init__(self, derivatives: Any):
+        self._derivatives = derivatives
+        self._key: bytes | None = None
+        self._values: list[Any] = []
+        x = derivatives.sparsity_in(0)
+        scalar, empty = casadi.Sparsity.dense(1, 1), casadi.Sparsity.dense(0, 1)
+        multipliers = casadi.Sparsity.dense(derivatives.size1_out(2), 1)
+        self.gradient = _Callback("efclab_gradient", self, [("x", x), ("p", empty)], [("f", 0), ("grad_f_x", 1)], False)
+        self.constraint_jacobian = _Callback(
+            "efclab_constraint_jacobian", self, [("x", x), ("p", empty)], [("g", 2), ("jac_g_x", 3)], False
+        )
+        self.hessian = _Callback(
+            "efclab_hessian",
+            self,
+            [("x", x), ("p", empty), ("lam_f", scalar), ("lam_g", multipliers)],
+            [("triu_hess_gamma_x_x", 4)],
+            True,
+        )
+
+    def sparsity(self, output: int) -> Any:
+        return self._derivatives.sparsity_out(output)
+
+    def at(self, point: Any) -> list[Any]:
+        key = np.asarray(point, dtype=float).tobytes()
+        if key != self._key:
+            self._values = list(self._derivatives(point))
+            self._key = key
+        return self._values
+
+
 class HysteresisProblem:
     """The multiple-shooting NLP over a set of prepared sine tests, built once, solved from many starts."""
 
@@ -236,9 +304,7 @@ class HysteresisProblem:
             weight = 1.0 / float(np.linalg.norm(measured - measured.mean()))
             self.blocks.append(TestBlock(prepared, start, intervals, offset, relative_rows, weight))
             offset += 2 * (intervals + 1)
-        self.residual_offset = offset
-        self.residual_count = int(sum(block.scored_rows.size for block in self.blocks))
-        self.variable_count = offset + self.residual_count
+        self.variable_count = offset
 
     @functools.cached_property
     def _nlp(self) -> dict[str, Any]:
@@ -316,7 +382,7 @@ class HysteresisProblem:
             )
             jacobian_continuity.append((casadi.mtimes(casadi.vertcat(*end_by_packed), packed_by_theta), by_nodes))
             residual_by_theta.append(
-                block.weight * casadi.mtimes(matrix, casadi.mtimes(casadi.vertcat(*force_by_packed), packed_by_theta))
+                casadi.mtimes(block.weight * casadi.mtimes(matrix, casadi.vertcat(*force_by_packed)), packed_by_theta)
             )
             residual_by_nodes.append(
                 block.weight
@@ -326,77 +392,64 @@ class HysteresisProblem:
             )
             sensitive_simulated = casadi.reshape(casadi.horzcat(*sensitive_forces), intervals * interval, 1)
             sensitive_residuals.append(block.weight * (casadi.mtimes(matrix, sensitive_simulated) - measured))
-        # Lifted Gauss-Newton: the weighted residuals are variables e, tied to the model by equality constraints
-        # e = r(w), and the objective is ||e||^2. The Hessian of the Lagrangian with the constraints' curvature
-        # left out is then constant (2 on e), and IPOPT's KKT system with J_r in the constraints takes exactly
-        # the Gauss-Newton step: one Jacobian of the constraints per iteration is all the derivatives it needs
-        # (the residual form needed J_r three times: for the gradient, the constraints and J^T J; measured on the
-        # shipped tests: 0.65 s instead of 1.0 s per iteration, 63 iterations to converge instead of > 100).
+        # Gauss-Newton: the objective's Hessian 2 J^T J (the residuals' and the constraints' curvature left
+        # out), its gradient 2 J^T r and the constraints' Jacobian from the sensitivity chains; the line
+        # search's trial points evaluate only the plain chains (f, g).
         residual = casadi.vertcat(*residuals)
-        lifted = casadi.MX.sym("weighted_residuals", self.residual_count)
-        variables.append(lifted)
-        lower.append(np.full(self.residual_count, -np.inf))
-        upper.append(np.full(self.residual_count, np.inf))
         w = casadi.vertcat(*variables)
-        continuity_count = int(sum(c.shape[0] for c in constraints))
-        constraints.append(residual - lifted)
-        equality_count = continuity_count + self.residual_count
-        # the Jacobian of g: columns theta | each test's nodes | e; rows as g (continuity per test, residuals, slopes)
         node_columns = [2 * (block.intervals + 1) for block in self.blocks]
-        trailing = sum(node_columns) + self.residual_count
+        total_nodes = sum(node_columns)
         jacobian_rows, before = [], 0
         for (by_theta, by_nodes), count in zip(jacobian_continuity, node_columns, strict=True):
             rows = by_theta.shape[0]
             jacobian_rows.append(
-                casadi.horzcat(by_theta, casadi.MX(rows, before), by_nodes, casadi.MX(rows, trailing - before - count))
+                casadi.horzcat(
+                    by_theta, casadi.MX(rows, before), by_nodes, casadi.MX(rows, total_nodes - before - count)
+                )
             )
             before += count
-        jacobian_rows.append(
-            casadi.horzcat(
-                casadi.vertcat(*residual_by_theta),
-                casadi.diagcat(*residual_by_nodes),
-                -casadi.MX.eye(self.residual_count),
-            )
-        )
-        sensitive_constraints = [*sensitive_continuity, casadi.vertcat(*sensitive_residuals) - lifted]
+        sensitive_constraints = list(sensitive_continuity)
+        continuity_count = int(sum(c.shape[0] for c in constraints))
         if settings.monotone:
             slopes = self.law_map.slopes(theta)
             constraints.append(slopes)
             sensitive_constraints.append(slopes)
-            jacobian_rows.append(casadi.horzcat(casadi.jacobian(slopes, theta), casadi.MX(slopes.shape[0], trailing)))
+            jacobian_rows.append(
+                casadi.horzcat(casadi.jacobian(slopes, theta), casadi.MX(slopes.shape[0], total_nodes))
+            )
         lower_constraints = np.zeros(int(sum(c.shape[0] for c in constraints)))
         upper_constraints = np.zeros_like(lower_constraints)
-        upper_constraints[equality_count:] = np.inf
-        nlp = {"x": w, "f": casadi.sumsqr(lifted), "g": casadi.vertcat(*constraints)}
+        upper_constraints[continuity_count:] = np.inf
+        sensitive_residual = casadi.vertcat(*sensitive_residuals)
+        residual_jacobian = casadi.horzcat(casadi.vertcat(*residual_by_theta), casadi.diagcat(*residual_by_nodes))
         # With k0 = 0 the internal displacement y does not act on the force: a common shift of a test's y nodes
-        # is then free. A tiny damping on those nodes (and on theta) keeps the KKT system regular without moving
-        # the optimum.
+        # is then free. A tiny damping on those nodes (and on theta) keeps the Hessian regular without moving the
+        # optimum (the objective is unchanged).
         damping = np.zeros(self.variable_count)
         damping[: self.law_map.size] = THETA_DAMPING
         for block in self.blocks:
             damping[block.node_offset + 1 : block.node_offset + 2 * (block.intervals + 1) : 2] = NODE_DAMPING
-        damping[self.residual_offset :] = 1.0
-        objective_weight = casadi.MX.sym("objective_weight")
-        multipliers = casadi.MX.sym("multipliers", nlp["g"].shape[0])
-        parameters = casadi.MX.sym("parameters", 0)
-        gauss_newton = casadi.Function(
-            "gauss_newton_hessian",
-            [w, parameters, objective_weight, multipliers],
-            [casadi.triu(2.0 * objective_weight * casadi.diag(casadi.DM(damping)))],
-            ["x", "p", "lam_f", "lam_g"],
-            ["triu_hess_gamma_x_x"],
+        derivatives = casadi.Function(
+            "gauss_newton_derivatives",
+            [w],
+            [
+                casadi.sumsqr(sensitive_residual),
+                # dense: CasADi's IPOPT interface copies the gradient and g as dense vectors
+                casadi.densify(2.0 * casadi.mtimes(residual_jacobian.T, sensitive_residual)),
+                casadi.densify(casadi.vertcat(*sensitive_constraints)),
+                casadi.vertcat(*jacobian_rows),
+                casadi.triu(
+                    2.0 * (casadi.mtimes(residual_jacobian.T, residual_jacobian) + casadi.diag(casadi.DM(damping)))
+                ),
+            ],
         )
+        callbacks = _GaussNewtonCallbacks(derivatives)
+        nlp = {"x": w, "f": casadi.sumsqr(residual), "g": casadi.vertcat(*constraints)}
         print_level = int(os.environ.get("EFCLAB_IPOPT_PRINT_LEVEL", "0"))  # IPOPT's own log, for profiling
-        jacobian_of_constraints = casadi.Function(
-            "nlp_jac_g",
-            [w, parameters],
-            [casadi.vertcat(*sensitive_constraints), casadi.vertcat(*jacobian_rows)],
-            ["x", "p"],
-            ["g", "jac_g_x"],
-        )
         options = {
-            "hess_lag": gauss_newton,
-            "jac_g": jacobian_of_constraints,
+            "grad_f": callbacks.gradient,
+            "jac_g": callbacks.constraint_jacobian,
+            "hess_lag": callbacks.hessian,
             "show_eval_warnings": False,
             "ipopt.print_level": print_level,
             "ipopt.print_timing_statistics": "yes" if print_level else "no",
@@ -414,6 +467,7 @@ class HysteresisProblem:
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
         return {
             "solver": casadi.nlpsol("bouc_wen_fit", "ipopt", nlp, options),
+            "callbacks": callbacks,  # the solver holds them by reference only
             "residuals": casadi.Function("weighted_residuals", [w], [residual]),
             "lower": np.concatenate(lower),
             "upper": np.concatenate(upper),
@@ -432,7 +486,6 @@ class HysteresisProblem:
         for block in self.blocks:
             states = self._simulate_nodes(theta, block)
             w[block.node_offset : block.node_offset + states.size] = states.T.ravel()
-        w[self.residual_offset :] = np.asarray(self._nlp["residuals"](w), dtype=float).ravel()
         return w
 
     def _simulate_nodes(self, theta: np.ndarray, block: TestBlock) -> np.ndarray:

@@ -1,22 +1,26 @@
-"""The hysteresis NLP's constraint Jacobian, assembled by hand from the sensitivity chains, against CasADi's own
-derivative of the same constraints (an independent computation), at a point away from the optimum."""
+"""The hysteresis NLP's derivatives, assembled by hand from the sensitivity chains (gradient, constraint Jacobian,
+Gauss-Newton Hessian), against CasADi's own derivatives of the same objective, constraints and residuals (an
+independent computation), at a point away from the optimum."""
 
 from __future__ import annotations
-
 
 import casadi
 import numpy as np
 import pytest
 
 from efclab.identify.parameterisation import HysteresisFitSettings
-from efclab.identify.problem import HysteresisProblem
+from efclab.identify.problem import NODE_DAMPING, THETA_DAMPING, HysteresisProblem
 from efclab.identify.scoring import prepare_test
 from efclab.identify.synthetic_tests import sine_tests
 from tests.identify.test_identify_fit import TRUE_LAW
 
 
+def dense(value) -> np.ndarray:
+    return np.asarray(casadi.densify(value), dtype=float)
+
+
 @pytest.mark.parametrize("free_exponent", [False, True])
-def test_the_assembled_jacobian_is_the_derivative_of_the_constraints(free_exponent):
+def test_the_assembled_derivatives_are_those_of_the_nlp(free_exponent):
     rng = np.random.default_rng(5)
     tests = [test for test, _ in sine_tests(TRUE_LAW, 0.01, 2.0, (0.0, 1.0), 1.5, 1000.0, 0.01, rng)]
     settings = HysteresisFitSettings(
@@ -27,20 +31,33 @@ def test_the_assembled_jacobian_is_the_derivative_of_the_constraints(free_expone
     theta = theta + 0.05 * rng.standard_normal(theta.size)  # not at the optimum: the residuals are not small
     lower, upper = problem.law_map.bounds()
     w = problem.initial_variables(np.clip(theta, lower + 1e-3, upper - 1e-3))
-    w[problem.residual_offset :] += 0.1 * rng.standard_normal(problem.residual_count)
-    w[problem.law_map.size : problem.residual_offset] += 1e-3 * rng.standard_normal(
-        problem.residual_offset - problem.law_map.size
-    )  # the nodes off their continuous trajectory, so that the continuity constraints are not zero
+    # the nodes off their continuous trajectory, so that the continuity constraints are not zero
+    w[problem.law_map.size :] += 1e-3 * rng.standard_normal(w.size - problem.law_map.size)
     solver = problem.solver
-    assembled_g, assembled = solver.get_function("nlp_jac_g")(w, [])
-    nlp = solver.get_function("nlp_g")
+    empty = casadi.DM(0, 1)
     x = casadi.MX.sym("x", w.size)
-    g = nlp(x, casadi.MX(0, 1))
-    reference = casadi.Function("reference", [x], [g, casadi.jacobian(g, x)])
-    reference_g, reference_jacobian = reference(w)
-    np.testing.assert_allclose(np.asarray(assembled_g), np.asarray(reference_g), rtol=1e-10, atol=1e-12)
-    assembled, reference_jacobian = np.asarray(casadi.densify(assembled)), np.asarray(casadi.densify(reference_jacobian))
-    scale = np.max(np.abs(reference_jacobian), axis=0, keepdims=True) + 1e-300
-    assert np.max(np.abs(assembled - reference_jacobian) / scale) < 1e-9
-    # every structural nonzero of the true Jacobian is in the assembled pattern
-    assert not np.any((assembled == 0) & (np.abs(reference_jacobian) > 1e-12 * scale))
+    objective = solver.get_function("nlp_f")(x, empty)
+    constraints = solver.get_function("nlp_g")(x, empty)
+    residuals = problem._nlp["residuals"](x)
+    reference = casadi.Function(
+        "reference",
+        [x],
+        [casadi.gradient(objective, x), constraints, casadi.jacobian(constraints, x), casadi.jacobian(residuals, x)],
+    )
+    gradient, constraint_values, constraint_jacobian, residual_jacobian = (dense(v) for v in reference(w))
+
+    _, assembled_gradient = solver.get_function("nlp_grad_f")(w, empty)
+    assembled_g, assembled_jacobian = solver.get_function("nlp_jac_g")(w, empty)
+    weight = 0.7
+    assembled_hessian = solver.get_function("nlp_hess_l")(w, empty, weight, np.zeros(constraint_values.size))
+    np.testing.assert_allclose(dense(assembled_gradient), gradient, rtol=1e-9, atol=1e-9 * np.max(np.abs(gradient)))
+    np.testing.assert_allclose(dense(assembled_g), constraint_values, rtol=1e-10, atol=1e-12)
+    scale = np.max(np.abs(constraint_jacobian), axis=0, keepdims=True) + 1e-300
+    assert np.max(np.abs(dense(assembled_jacobian) - constraint_jacobian) / scale) < 1e-9
+    damping = np.zeros(w.size)
+    damping[: problem.law_map.size] = THETA_DAMPING
+    for block in problem.blocks:
+        damping[block.node_offset + 1 : block.node_offset + 2 * (block.intervals + 1) : 2] = NODE_DAMPING
+    gauss_newton = np.triu(2.0 * weight * (residual_jacobian.T @ residual_jacobian + np.diag(damping)))
+    hessian = dense(assembled_hessian)
+    assert np.max(np.abs(hessian - gauss_newton)) < 1e-9 * np.max(np.abs(gauss_newton))
