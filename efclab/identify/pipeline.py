@@ -302,25 +302,35 @@ def identify_damper(
             began_fit = time.perf_counter()
             hysteresis = fit_hysteresis(fit_tests, hysteresis_settings, rng, validation_tests, executor=executor)
             seconds["hysteresis_fit"] = time.perf_counter() - began_fit
-    began_lag = time.perf_counter()
-    lag_result = None
-    lag = PAPER_LAG
-    if step_tests:
-        LOGGER.info("lag fit on %d step tests", len(step_tests))
-        # its own stream of the seed: the lag's starts do not depend on how the hysteresis was obtained
-        lag_result = fit_lag(hysteresis.law, step_tests, settings.lag, np.random.default_rng([settings.seed, 1]))
-        lag = lag_result.lag
-    seconds["lag_fit"] = time.perf_counter() - began_lag
-    began_rest = time.perf_counter()
-    model = MRDamperModel(law=hysteresis.law, lag=lag, force_scale=settings.force_scale)
-    model = dataclasses.replace(model, inverse_table=build_inverse_table(model))
-    used = {id(t) for t in fit_tests}
-    warm = settings.hysteresis.warm_up_s
-    validation = []
-    for test in [*fit_tests, *validation_tests, *step_tests]:
-        validation.append(score_model(model, test, id(test) in used, warm if test.constant_current else None))
-    physics = physics_checks(model, [*fit_tests, *validation_tests], settings)
-    seconds["inverse_validation_physics"] = time.perf_counter() - began_rest
+        began_lag = time.perf_counter()
+        lag_result = None
+        lag = PAPER_LAG
+        if step_tests:
+            LOGGER.info("lag fit on %d step tests", len(step_tests))
+            # its own stream of the seed: the lag's starts do not depend on how the hysteresis was obtained
+            lag_result = fit_lag(hysteresis.law, step_tests, settings.lag, np.random.default_rng([settings.seed, 1]))
+            lag = lag_result.lag
+        seconds["lag_fit"] = time.perf_counter() - began_lag
+        began_rest = time.perf_counter()
+        model = MRDamperModel(law=hysteresis.law, lag=lag, force_scale=settings.force_scale)
+        # the inverse table and the physics checks are independent simulations: on the pool beside the scoring
+        if executor is not None:
+            table_future = executor.submit(build_inverse_table, model)
+            physics_future = executor.submit(physics_checks, model, [*fit_tests, *validation_tests], settings)
+        used = {id(t) for t in fit_tests}
+        warm = settings.hysteresis.warm_up_s
+        validation = []
+        for test in [*fit_tests, *validation_tests, *step_tests]:
+            validation.append(score_model(model, test, id(test) in used, warm if test.constant_current else None))
+        if executor is not None:
+            table, physics = table_future.result(), physics_future.result()
+        else:
+            table, physics = (
+                build_inverse_table(model),
+                physics_checks(model, [*fit_tests, *validation_tests], settings),
+            )
+        model = dataclasses.replace(model, inverse_table=table)
+        seconds["inverse_validation_physics"] = time.perf_counter() - began_rest
     seconds["total"] = time.perf_counter() - began
     return IdentificationResult(
         model=model,
