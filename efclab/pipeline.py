@@ -98,7 +98,8 @@ def _frequencies(first: float, last: float, step: float) -> tuple[float, ...]:
 FULL = Budgets(
     sweep_frequencies_Hz=_frequencies(0.1, 10.0, 0.1),
     sweep_betas=(0.0, 5.0, 10.0, 20.0, 40.0),
-    identify_starts=4,
+    # HysteresisFitSettings.starts, the identify default (the data-based start and one drawn from the run's seed)
+    identify_starts=2,
     quick_compare=False,
     tune_budget=100,
     tune_starts=4,
