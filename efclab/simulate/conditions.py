@@ -160,6 +160,17 @@ def wheelset_distances_m(vehicle: FullVehicle) -> tuple[float, ...]:
     return tuple(delay * vehicle.speed_m_per_s for delay in vehicle.track_input_delays_s)
 
 
+@functools.lru_cache(maxsize=16)
+def condition_track(profile: str, speed_km_per_h: float, seed: int, settings: EvaluationSettings) -> TrackInputSeries:
+    """:func:`condition_track_inputs` of a condition's vehicle, computed once per process: every strategy and
+    parameter set of a condition and seed runs on the same track (a compare table ran the irregularity synthesis
+    once per strategy: 10 % of a quick compare). Read-only: its arrays are shared."""
+    track = condition_track_inputs(condition_vehicle(profile, speed_km_per_h), seed, settings)
+    for array in (track.time_s, track.values, track.rates):
+        array.setflags(write=False)
+    return track
+
+
 def condition_track_inputs(
     vehicle: FullVehicle, seed: int, settings: EvaluationSettings, speed_profile: SpeedProfile | None = None
 ) -> TrackInputSeries:

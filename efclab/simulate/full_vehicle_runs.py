@@ -53,7 +53,7 @@ from efclab.models.track import (
 from efclab.models.vehicle.full_vehicle import FullVehicle
 from efclab.simulate.conditions import (
     check_condition,
-    condition_track_inputs,
+    condition_track,
     peak_deflection_rate_m_per_s,
     stable_substeps,
 )
@@ -160,7 +160,7 @@ def run_evaluation(
         damper = load_damper(damper)
     values = canonical_parameters(parameters)
     compiled = compiled_condition(profile, float(speed_km_per_h), strategy_name, damper, settings)
-    track = condition_track_inputs(compiled.vehicle, seed, settings)
+    track = condition_track(profile, float(speed_km_per_h), seed, settings)
     steps = track.time_s.size - 1
     noise = measurement_noise(compiled.loop, seed, steps, settings)
     result = _simulate_stably(
