@@ -8,7 +8,7 @@ f tanh(kf x), n, xi/gamma), then
 - on clean sines the fit never saw, at 0.5x and 2.5x the training stroke and 0.1-5 Hz: >= 97 %;
 - the parameters the data determine (relative standard error below 10 %) within 4 standard errors of the truth.
 
-One small case runs by default (three currents, shorter tests); the whole family is behind ``slow``.
+A small case (three currents, shorter tests) and the whole family on the shipped plan run by default.
 """
 
 from __future__ import annotations
@@ -139,7 +139,7 @@ def test_a_small_truth_is_recovered():
     check_parameters(truth, result)
 
 
-@pytest.mark.slow
+# 5-6 s a truth since the fit's derivatives come from the sensitivity chains (16-23 s CPU before): in the default run
 @pytest.mark.parametrize("name", sorted(TRUTHS))
 def test_every_truth_of_the_family_is_recovered_on_the_shipped_plan(name):
     truth, model = TRUTHS[name]
