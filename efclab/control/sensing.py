@@ -18,6 +18,7 @@ take no states, and a chain with no filter and no delay has no state at all.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -30,6 +31,8 @@ from efclab.models.damper.base import Measurement
 SIGNAL_NAMES: tuple[str, ...] = ("carbody_acceleration", "carbody_velocity", "deflection", "deflection_rate")
 
 
+# Cached: every settings object validates its filter through it, once per evaluation of a tuning (6 % of its CPU).
+@functools.lru_cache(maxsize=64)
 def butterworth_lowpass_coefficients(cutoff_Hz: float, sample_time_s: float) -> tuple[np.ndarray, np.ndarray]:
     """2nd-order Butterworth low-pass by the bilinear map with the cutoff prewarped (``scipy.signal.butter``).
 
@@ -46,7 +49,10 @@ def butterworth_lowpass_coefficients(cutoff_Hz: float, sample_time_s: float) -> 
     if not (math.isfinite(cutoff_Hz) and 0 < cutoff_Hz < nyquist_Hz):
         raise ValueError(f"cutoff_Hz must be in (0, {nyquist_Hz:g}) Hz at sample_time_s = {sample_time_s}")
     numerator, denominator = butter(2, cutoff_Hz, btype="low", fs=1.0 / sample_time_s)
-    return np.asarray(numerator, dtype=float), np.asarray(denominator, dtype=float)
+    coefficients = np.asarray(numerator, dtype=float), np.asarray(denominator, dtype=float)
+    for array in coefficients:
+        array.setflags(write=False)  # shared by every caller
+    return coefficients
 
 
 def _nonnegative(owner: object, name: str) -> None:
