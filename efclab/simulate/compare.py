@@ -298,6 +298,7 @@ def run_compare(
             settings.evaluation,
             progress=(lambda count, _total: progress(f"seed table {count}/{_total}")) if progress else None,
             controllers=settings.controllers,
+            executor=executor,
         )
     return CompareResult(
         table=IndexTable(tuple(indices for indices, _ in tables)),
@@ -313,6 +314,21 @@ def run_compare(
 INDEX_COLUMNS = ("sperling", "jerk_rms_m_per_s3", "deflection_rms_mm", "track_shift_force_max_kN")
 
 
+def _seed_row(
+    profile: str,
+    speed_km_per_h: float,
+    name: str,
+    seed: int,
+    damper: DamperModel,
+    settings: EvaluationSettings | None,
+    controller: TunedController | None,
+):
+    """One row of the seed table (module-level: runs in worker processes)."""
+    if controller is not None:
+        return run_tuned(controller, profile, speed_km_per_h, seed, damper, settings).indices
+    return run_evaluation(profile, speed_km_per_h, name, None, seed, damper, settings).indices
+
+
 def seed_table(
     conditions: Sequence[tuple[str, float]],
     strategies: Sequence[str],
@@ -321,36 +337,63 @@ def seed_table(
     settings: EvaluationSettings | None = None,
     progress: Callable[[int, int], None] | None = None,
     controllers: Sequence[TunedController] = (),
+    executor: Executor | None = None,
 ):
     """The index table on each seed's track: one row per (seed, profile, speed, strategy) (indices_by_seed.csv).
 
     Every strategy of a seed and condition runs on the same track (common random numbers), so differences between
     strategies are not blurred by the track scatter between seeds. Tuned ``controllers`` add rows ``efc:<label>``.
+    ``executor`` runs the rows (one task each; the table is the same, row for row, as in one process).
     """
     import pandas
 
-    from efclab.simulate.full_vehicle_runs import IndexTable, evaluate_conditions
-
     damper = damper if damper is not None else load_damper(None)
     seeds = tuple(int(seed) for seed in seeds)
-    total = len(seeds) * len(conditions) * (len(strategies) + len(controllers))
+    for profile, speed in conditions:
+        check_condition(profile, speed)
+    # per seed: the strategies condition by condition, then the tuned controllers condition by condition
+    tasks = [
+        (seed, [(profile, speed, name, None) for profile, speed in conditions for name in strategies]) for seed in seeds
+    ]
+    tasks = [
+        (seed, rows + [(profile, speed, "efc", c) for profile, speed in conditions for c in controllers])
+        for seed, rows in tasks
+    ]
+    total = sum(len(rows) for _, rows in tasks)
+    done = 0
+
+    def finished() -> None:
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(done, total)
+
+    if executor is None:
+        results = []
+        for seed, rows in tasks:
+            indices = []
+            for profile, speed, name, controller in rows:
+                indices.append(_seed_row(profile, speed, name, seed, damper, settings, controller))
+                finished()
+            results.append(indices)
+    else:
+        futures = [
+            [
+                executor.submit(_seed_row, profile, speed, name, seed, damper, settings, controller)
+                for profile, speed, name, controller in rows
+            ]
+            for seed, rows in tasks
+        ]
+        results = []
+        for row_futures in futures:
+            indices = []
+            for future in row_futures:
+                indices.append(future.result())
+                finished()
+            results.append(indices)
     frames = []
-    for number, seed in enumerate(seeds):
-        done = number * len(conditions) * len(strategies)
-
-        def report(count: int, _total: int, done: int = done) -> None:
-            if progress is not None:
-                progress(done + count, total)
-
-        frame = evaluate_conditions(conditions, strategies, seed, damper, settings, progress=report).to_pandas()
-        tuned = []
-        for profile, speed in conditions:
-            for controller in controllers:
-                tuned.append(run_tuned(controller, profile, speed, seed, damper, settings).indices)
-                if progress is not None:
-                    progress(done + len(conditions) * len(strategies) + len(tuned), total)
-        if tuned:
-            frame = pandas.concat([frame, IndexTable(tuple(tuned)).to_pandas()], ignore_index=True)
+    for (seed, _), indices in zip(tasks, results, strict=True):
+        frame = IndexTable(tuple(indices)).to_pandas()
         frame.insert(0, "seed", seed)
         frames.append(frame)
     return pandas.concat(frames, ignore_index=True)
