@@ -1,6 +1,7 @@
 """Full-vehicle experiments: the speed-varying closed loop, the variable delay line, the speed ramp (Fig. 12), the
 delay study (Fig. 13) and the files ``efclab compare`` writes for the report."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -251,3 +252,23 @@ def test_seed_table_means_and_rankings_count_each_run(tmp_path):
         "paired_differences.csv",
         "condition_rankings.csv",
     }
+
+
+def test_the_seed_table_on_a_pool_is_the_serial_table_row_for_row():
+    """Rows computed in worker processes come back in the serial order, with the same numbers (a tuned
+    controller's rows included)."""
+    from efclab.parallel import open_executor
+    from efclab.simulate.tuned_controllers import TunedController
+
+    settings = dataclasses.replace(SETTINGS, duration_s=5.0, lead_in_s=0.5, fade_in_s=0.5)
+    damper = DAMPER
+    conditions = (("worn", 100.0),)
+    efc = (("c_sky_Ns_per_m", 8.0e4), ("fractional_order", 0.2), ("beta_s_per_m", 300.0))
+    controller = TunedController("tuned", (*efc, ("isolation_stiffness_N_per_m", 3.8e5)))
+    arguments = (conditions, ("soft", "sh"), (0, 3), damper, settings)
+    serial = compare.seed_table(*arguments, controllers=(controller,))
+    with open_executor(2) as executor:
+        pooled = compare.seed_table(*arguments, controllers=(controller,), executor=executor)
+    assert len(serial) == 2 * 3
+    assert list(serial["strategy"]) == list(pooled["strategy"])
+    assert serial.equals(pooled)
