@@ -60,8 +60,6 @@ def _sample_function(substeps: int, sample_time_s: float, free_exponent: bool):
     RK4 with ``substeps`` steps per sample, the motion interpolated linearly within the sample. With
     ``free_exponent`` the exponent n is the last parameter (|z| smoothed); else n = 2 exactly (z|z|).
     """
-    import casadi
-
     state_scaled = casadi.SX.sym("state", 2)
     motion = casadi.SX.sym("motion", 4)
     packed = casadi.SX.sym("parameters", PACKED_PARAMETERS)
@@ -108,8 +106,6 @@ def _sensitivity_function(substeps: int, sample_time_s: float, free_exponent: bo
     pass, with one Jacobian of the sample per sample (CasADi's own derivative of the chain took one per
     direction).
     """
-    import casadi
-
     base = _sample_function(substeps, sample_time_s, free_exponent)
     state = casadi.SX.sym("state", 2)
     sensitivity = casadi.SX.sym("sensitivity", 2, 2 + PACKED_PARAMETERS)
@@ -147,8 +143,6 @@ def rest_state(displacement_m: float) -> np.ndarray:
 
 
 def pack(p: HysteresisParameters):
-    import casadi
-
     return casadi.vertcat(
         p.alpha_N_per_m,
         p.gamma_per_m2,
@@ -310,8 +304,6 @@ class HysteresisProblem:
     def _nlp(self) -> dict[str, Any]:
         """The IPOPT solver, its bounds and the residual function; built on the first solve (a process that
         only draws starts or computes standard errors never pays for it)."""
-        import casadi
-
         settings, interval = self.settings, self.settings.shooting_interval
         chain = self.sample_function.mapaccum(interval)
         theta = casadi.MX.sym("theta", self.law_map.size)
