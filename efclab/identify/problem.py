@@ -254,7 +254,6 @@ class HysteresisProblem:
     """The multiple-shooting NLP over a set of prepared sine tests, built once, solved from many starts."""
 
     def __init__(self, tests: Sequence[PreparedTest], settings: HysteresisFitSettings):
-
         if not tests:
             raise InputError("identify: no sine tests to fit")
         sample_times = {round(p.test.sample_time_s, 12) for p in tests}
