@@ -98,6 +98,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="a tuned EFC config (efclab tune --out): an extra column efc:LABEL (default label: tuned) in the "
         "tables, bars, spectra and moving Sperling; repeatable",
     )
+    compare.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="worker processes for the runs (default 1: each worker builds every strategy's loop again, which a "
+        "small job does not repay; the same files with any number)",
+    )
     compare.add_argument("--json", action="store_true", help="print a JSON summary")
     _add_common(compare)
     compare.set_defaults(handler=run_compare_command)
@@ -232,6 +239,7 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
     import dataclasses
 
     from efclab.fileio import manifest, write_json_atomic
+    from efclab.parallel import open_executor
     from efclab.simulate.compare import CompareSettings, run_compare, write_compare
     from efclab.simulate.conditions import check_condition
     from efclab.simulate.damper_choice import describe_damper, load_damper
@@ -259,6 +267,7 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
     )
     for profile, speed in settings.conditions:
         check_condition(profile, speed)
+    workers = check_range(arguments.workers, "--workers", 1, 64)
     damper = load_damper(arguments.damper)
     quiet = arguments.json or not sys.stderr.isatty()
 
@@ -266,7 +275,8 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
         if not quiet:
             print(f"\r{text:<40}", end="", file=sys.stderr, flush=True)
 
-    result = run_compare(settings, damper, progress=status)
+    with open_executor(workers) as executor:
+        result = run_compare(settings, damper, progress=status, executor=executor)
     if not quiet:
         print(file=sys.stderr)
     folder = out / COMPARE_FOLDER
