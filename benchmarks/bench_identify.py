@@ -35,9 +35,8 @@ def scipy_fit(problem, theta0: np.ndarray, max_evaluations: int) -> tuple[np.nda
     evaluators = []
     for block in problem.blocks:
         samples = block.intervals * interval
-        x = block.prepared.displacement_m[block.start : block.start + samples + 1]
-        v = block.prepared.velocity_m_per_s[block.start : block.start + samples + 1]
-        motion = np.vstack([x[:-1], x[1:], v[:-1], v[1:]])
+        motion = block.motion(interval)
+        x = motion[0]
         matrix = moving_average_matrix(block.scored_rows, block.prepared.moving_average_samples, samples)
         measured = block.prepared.test.force_N[block.start + 1 + block.scored_rows]
         chain = problem.sample_function.mapaccum(samples)

@@ -167,6 +167,13 @@ class TestBlock:
     scored_rows: np.ndarray  # indices (relative to start) of the scored samples
     weight: float  # 1/||F_scored - mean||
 
+    def motion(self, interval: int) -> np.ndarray:
+        """[x0, x1, v0, v1] of every simulated sample (4 x intervals * interval): the sample function's motion."""
+        end = self.start + self.intervals * interval + 1
+        x = self.prepared.displacement_m[self.start : end]
+        v = self.prepared.velocity_m_per_s[self.start : end]
+        return np.vstack([x[:-1], x[1:], v[:-1], v[1:]])
+
 
 @dataclass(frozen=True)
 class StartResult:
@@ -321,10 +328,7 @@ class HysteresisProblem:
         jacobian_continuity, residual_by_theta, residual_by_nodes = [], [], []
         for index, block in enumerate(self.blocks):
             prepared, start, intervals = block.prepared, block.start, block.intervals
-            end = start + intervals * interval + 1
-            x = prepared.displacement_m[start:end]
-            v = prepared.velocity_m_per_s[start:end]
-            motion = np.vstack([x[:-1], x[1:], v[:-1], v[1:]])
+            motion = block.motion(interval)
             nodes = casadi.MX.sym(f"nodes_{index}", 2, intervals + 1)
             variables.append(casadi.vec(nodes))
             # z/z_y stays within +-1 on the hysteresis; y/Y within the stroke (plus the drift allowed by k0 = 0)
@@ -484,9 +488,8 @@ class HysteresisProblem:
         prepared = block.prepared
         packed = np.asarray(pack(self.law_map.parameters_at(theta, prepared.current_A)), dtype=float).ravel()
         samples = block.intervals * interval
-        x = prepared.displacement_m[block.start : block.start + samples + 1]
-        v = prepared.velocity_m_per_s[block.start : block.start + samples + 1]
-        motion = np.vstack([x[:-1], x[1:], v[:-1], v[1:]])
+        motion = block.motion(interval)
+        x = np.append(motion[0], motion[1, -1])  # the displacement at every sample, the last included
         chain = self.sample_function.mapaccum(samples)
         states, _ = chain(rest_state(x[0]), motion, np.tile(packed[:, None], (1, samples)))
         states = np.column_stack([rest_state(x[0]), np.asarray(states, dtype=float)])[:, ::interval]

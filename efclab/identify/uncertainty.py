@@ -33,9 +33,8 @@ def standard_errors(
     jacobians, residual_blocks = [], []
     for block in problem.blocks:
         samples = block.intervals * interval
-        x = block.prepared.displacement_m[block.start : block.start + samples + 1]
-        v = block.prepared.velocity_m_per_s[block.start : block.start + samples + 1]
-        motion = np.vstack([x[:-1], x[1:], v[:-1], v[1:]])
+        motion = block.motion(interval)
+        x = motion[0]
         # one chain over the whole test with its sensitivities to (initial state, packed parameters)
         chain = sensitivity_function(
             settings.substeps, problem.sample_time_s, settings.compiled, settings.fit_exponent
