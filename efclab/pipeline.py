@@ -221,7 +221,7 @@ def stage_identify(context: RunContext) -> str:
         settings, hysteresis=dataclasses.replace(settings.hysteresis, starts=context.budgets.identify_starts)
     )
     context.status("Bouc-Wen and lag fits")
-    result = identify_damper(settings=settings, command="efclab run")
+    result = identify_damper(settings=settings, command="efclab run", workers=context.workers)
     damper_file = result.write(context.path(IDENTIFY_DAMPER))
     result.write_report_files(damper_file.parent)
     context.input_files += [Path(name) for name in result.input_files]
