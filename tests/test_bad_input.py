@@ -18,9 +18,11 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import pytest
+import tomli_w
 
 from efclab.fileio import data_file
 
@@ -121,8 +123,9 @@ def work(tmp_path_factory) -> Path:
     (root / "out").mkdir()
     (root / "a_file").write_text("a file, not a folder\n", encoding="utf-8")
     (root / "string_value.toml").write_text(half.replace("value = 20.0e3", 'value = "heavy"', 1), encoding="utf-8")
-    no_factor = "\n".join(line for line in track.splitlines() if not line.startswith("amplitude_factor"))
-    (root / "no_factor.toml").write_text(no_factor + "\n", encoding="utf-8")
+    no_factor = tomllib.loads(track)
+    del no_factor["track"]["amplitude_factor"]
+    (root / "no_factor.toml").write_text(tomli_w.dumps(no_factor), encoding="utf-8")
     write_sine_test(root / "sine_0A.csv")
     write_sine_test(root / "sine_100Hz.csv", sample_rate_Hz=100.0)
     write_sine_test(root / "still.csv", amplitude_m=0.0)

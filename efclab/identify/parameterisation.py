@@ -32,6 +32,10 @@ from efclab.models.damper.mr_damper import EXPONENT_RANGE, CurrentLaw, Hysteresi
 # (p = exp(sum c_k i^k)) of a degree.
 CURRENT_DEPENDENT = ("yield_force_N", "c0_Ns_per_m", "c1_Ns_per_m")
 LAW_FORMS = ("polynomial", "exponential")
+# A parameter closer to a bound of the fit than this fraction of the bound's range is on it: an interior-point
+# solver ends a bound-active parameter a small distance ~mu/z off the bound, not on it (the shipped fit: n and f
+# within 2e-7 of their range; k0 and k1, which the data determine, 2e-5 and 8e-5: 1e-4 took them for bound-active)
+AT_BOUND_FRACTION = 1e-6
 DEFAULT_LAWS = {
     "yield_force_N": ("polynomial", 2),
     "c0_Ns_per_m": ("exponential", 2),
@@ -250,6 +254,14 @@ class LawParameterisation:
                 lower.append(-6.0)
                 upper.append(5.0)
         return np.asarray(lower), np.asarray(upper)
+
+    def at_bounds(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(at lower, at upper): which entries of ``theta`` lie on a bound of the fit, within
+        :data:`AT_BOUND_FRACTION` of the bound's range (where IPOPT's interior point leaves them)."""
+        lower, upper = self.bounds()
+        margin = AT_BOUND_FRACTION * (upper - lower)
+        theta = np.asarray(theta, dtype=float)
+        return theta - lower < margin + 1e-8, upper - theta < margin
 
     def _coefficients(self, name: str, log_nodes: Any, exp: Any) -> Any:
         """Coefficients (increasing powers) of the law through the nodes: of p, or of log p if exponential."""

@@ -43,6 +43,9 @@ LOGGER = logging.getLogger(__name__)
 # optimum (the objective is unchanged).
 NODE_DAMPING = 1e-7
 THETA_DAMPING = 1e-9
+# How far the objective may rise (relative) when bound-active parameters are put on their bounds (rounding, and
+# the barrier's last mu; on the shipped fit the objective fell by 4e-10, relative)
+BOUND_OBJECTIVE_RISE = 1e-6
 # The node states are (z / z_y, y / Y): z relative to the yield displacement z_y = 1/sqrt(gamma + xi) of the
 # parameters at hand (so |z/z_y| <= 1 on the hysteresis, whatever theta), y relative to a fixed Y = 10 mm.
 # Fixed numbers, so that the compiled sample function does not depend on the data.
@@ -497,6 +500,31 @@ class HysteresisProblem:
             states = np.column_stack([rest_state(x[m * interval]) for m in range(block.intervals + 1)])
         return states
 
+    def _on_bounds(self, theta: np.ndarray, variables: np.ndarray, objective: float):
+        """(theta, variables, objective) with the parameters IPOPT left next to a bound put on it.
+
+        The interior point ends a bound-active parameter a distance ~mu/z off its bound (the shipped fit: n =
+        1 + 3.7e-8 on n >= 1, the friction force f = 6e-4 N on f >= 0); the optimum is on the bound. Kept only
+        if the objective does not rise by more than :data:`BOUND_OBJECTIVE_RISE` (relative). On the bound, the
+        simulators also drop what it switches off (|z|^(n-1) at n = 1, f tanh(kf x) at f = 0).
+        """
+        at_lower, at_upper = self.law_map.at_bounds(theta)
+        if not np.any(at_lower | at_upper):
+            return theta, variables, objective
+        lower, upper = self.law_map.bounds()
+        snapped = np.where(at_lower, lower, np.where(at_upper, upper, theta))
+        snapped_variables = variables.copy()
+        snapped_variables[: snapped.size] = snapped
+        snapped_objective = float(casadi.sumsqr(self._nlp["residuals"](snapped_variables)))
+        if not snapped_objective <= objective * (1.0 + BOUND_OBJECTIVE_RISE):
+            LOGGER.info(
+                "bound-active parameters left off their bounds: the objective would rise to %.6g", snapped_objective
+            )
+            return theta, variables, objective
+        names = [name for name, on in zip(self.law_map.names, at_lower | at_upper, strict=True) if on]
+        LOGGER.info("on their bounds: %s (objective %.10g -> %.10g)", ", ".join(names), objective, snapped_objective)
+        return snapped, snapped_variables, snapped_objective
+
     def solve(self, theta_initial: np.ndarray, start_index: int) -> StartResult:
         began = time.perf_counter()
         lower, upper = self._nlp["lower"], self._nlp["upper"]
@@ -513,6 +541,7 @@ class HysteresisProblem:
             success = bool(stats.get("success", False)) or status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
             iterations = int(stats.get("iter_count", -1))
             variables = np.asarray(solution["x"], dtype=float).ravel()
+            theta, variables, objective = self._on_bounds(theta, variables, objective)
         except RuntimeError as error:  # IPOPT failures are values, not fatal: the next start may do better
             LOGGER.info("start %d failed: %s", start_index, error)
             theta, objective, status, success, iterations = theta_initial, math.inf, f"error: {error}", False, -1

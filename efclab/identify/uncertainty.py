@@ -21,7 +21,8 @@ def standard_errors(
     J is the sensitivity of the single-shooting residuals to theta and to each test's initial state (nuisance
     parameters, marginalised). sigma^2 = ||r||^2/(n - p). The residuals of a model fit are correlated in time;
     the corrected figure inflates the error by sqrt(n/n_eff), n_eff = n (1 - rho)/(1 + rho) with rho the
-    residuals' lag-one autocorrelation. Parameters at a bound get no error (the Hessian does not describe them).
+    residuals' lag-one autocorrelation. Parameters at a bound get no error (the Hessian does not describe them),
+    nor those that act on no simulated force (kf once f = 0).
     """
     import casadi
 
@@ -68,9 +69,12 @@ def standard_errors(
         full[row : row + jacobian.shape[0], count + 2 * k : count + 2 * k + 2] = jacobian[:, count:]
         row += jacobian.shape[0]
     residuals = np.concatenate(residual_blocks)
-    lower, upper = law_map.bounds()
-    at_bound = (theta - lower < 1e-4 * (upper - lower) + 1e-8) | (upper - theta < 1e-4 * (upper - lower))
-    free = np.concatenate([~at_bound, np.ones(2 * len(problem.blocks), dtype=bool)])
+    at_lower, at_upper = law_map.at_bounds(theta)
+    at_bound = at_lower | at_upper
+    # a parameter that acts on no simulated force (kf once f = 0) is not determined by the data at all
+    column_norms = np.linalg.norm(full[:, :count], axis=0)
+    inactive = (column_norms <= 1e-12 * column_norms.max()) & ~at_bound
+    free = np.concatenate([~(at_bound | inactive), np.ones(2 * len(problem.blocks), dtype=bool)])
     sigma2 = float(residuals @ residuals) / max(rows - int(free.sum()), 1)
     information = full[:, free].T @ full[:, free]
     covariance_free = sigma2 * np.linalg.pinv(information)
@@ -92,6 +96,8 @@ def standard_errors(
         uses = np.flatnonzero(np.abs(gradient[k]) > 0)
         if np.any(at_bound[uses]):
             error, note = None, "at a bound of the fit: no standard error"
+        elif np.any(inactive[uses]):
+            error, note = None, "acts on no simulated force (e.g. kf with f = 0): not determined"
         else:
             variance = float(gradient[k] @ np.nan_to_num(covariance_theta) @ gradient[k])
             error, note = math.sqrt(max(variance, 0.0)), ""

@@ -61,3 +61,45 @@ def test_the_assembled_derivatives_are_those_of_the_nlp(free_exponent):
     gauss_newton = np.triu(2.0 * weight * (residual_jacobian.T @ residual_jacobian + np.diag(damping)))
     hessian = dense(assembled_hessian)
     assert np.max(np.abs(hessian - gauss_newton)) < 1e-9 * np.max(np.abs(gauss_newton))
+
+
+def test_parameters_left_next_to_a_bound_are_put_on_it():
+    """IPOPT's interior point ends a bound-active parameter ~mu/z off its bound (the shipped fit: n = 1 + 3.7e-8):
+    it is put on the bound (n = 1 exactly, f = 0 exactly), the rest untouched, the objective re-evaluated; kf,
+    which then acts on no force, gets no standard error instead of a meaningless one."""
+    from efclab.identify.uncertainty import standard_errors
+
+    rng = np.random.default_rng(6)
+    tests = [test for test, _ in sine_tests(TRUE_LAW, 0.01, 2.0, (0.0, 1.0), 1.5, 1000.0, 0.01, rng)]
+    settings = HysteresisFitSettings(starts=1, warm_up_s=0.25, fit_duration_s=0.5, shooting_interval=50)
+    problem = HysteresisProblem([prepare_test(t, settings.warm_up_s) for t in tests], settings)
+    law_map = problem.law_map
+    lower, upper = law_map.bounds()
+    theta = np.clip(law_map.initial_guess(problem.tests), lower + 1e-3, upper - 1e-3)
+    exponent, friction = law_map.index["exponent_n"], law_map.index["f_scaled"]
+    theta[exponent] = lower[exponent] + 1e-8 * (upper[exponent] - lower[exponent])
+    theta[friction] = lower[friction] + 2e-7 * (upper[friction] - lower[friction])
+    w = problem.initial_variables(theta)
+    objective = float(casadi.sumsqr(problem._nlp["residuals"](w)))
+
+    snapped, snapped_w, snapped_objective = problem._on_bounds(theta, w, objective)
+
+    assert snapped[exponent] == lower[exponent] == 1.0 and snapped[friction] == 0.0
+    others = np.ones(theta.size, dtype=bool)
+    others[[exponent, friction]] = False
+    np.testing.assert_array_equal(snapped[others], theta[others])
+    np.testing.assert_array_equal(snapped_w[theta.size :], w[theta.size :])
+    assert snapped_objective == float(casadi.sumsqr(problem._nlp["residuals"](snapped_w)))
+    assert snapped_objective <= objective * (1.0 + 1e-6)
+    law = law_map.law(snapped)
+    assert law.n == 1.0 and law.f_N == (0.0,)
+    entries = {entry["name"]: entry for entry in standard_errors(problem, snapped, snapped_w)[0]}
+    assert entries["kf_per_m"]["standard_error"] is None and "acts on no" in entries["kf_per_m"]["note"]
+    assert entries["exponent_n"]["standard_error"] is None  # at its bound
+    assert entries["k1_N_per_m"]["standard_error"] is not None  # interior: determined
+
+    # an interior point is left alone (1e-3 of the range from every bound)
+    interior = np.clip(theta, lower + 1e-3 * (upper - lower), upper - 1e-3 * (upper - lower))
+    w = problem.initial_variables(interior)
+    unchanged, _, _ = problem._on_bounds(interior, w, 1.0)
+    np.testing.assert_array_equal(unchanged, interior)
