@@ -70,6 +70,9 @@ def install_signal_handlers() -> None:
 def main(argv: list[str] | None = None) -> int:
     import signal
 
+    from efclab.parallel import cap_threads
+
+    cap_threads(keep_set=True)  # before NumPy loads: the verbs' parallelism is across processes
     install_signal_handlers()
     try:
         status = _main(argv)

@@ -37,13 +37,17 @@ THREAD_VARIABLES = (
 )
 
 
-def cap_threads() -> None:
+def cap_threads(keep_set: bool = False) -> None:
     """Limit BLAS/OpenMP to one thread: the parallelism is across tasks, one per worker process.
 
-    Runs in the pool's initializer, before the worker imports NumPy (spawned workers start empty).
+    Runs in the pool's initializer, before the worker imports NumPy (spawned workers start empty), and in the
+    command line's process before anything imports NumPy (``keep_set``: a variable the user set stays): there
+    BLAS threads only contend with the workers, and they slow the small products of the indices (a 20001 x 42
+    by 42 x 4 product: 24 ms on two threads, 4 ms on one, measured on the 2-core machine).
     """
     for name in THREAD_VARIABLES:
-        os.environ[name] = "1"
+        if not (keep_set and name in os.environ):
+            os.environ[name] = "1"
 
 
 # How often a worker looks whether its parent is still there, s: an orphan ends within this time.
