@@ -20,7 +20,10 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
+import functools
+import gzip
 import hashlib
+import json
 import logging
 import math
 import os
@@ -29,6 +32,7 @@ import re
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import casadi
@@ -69,6 +73,90 @@ def cache_directory() -> Path:
     """Folder of compiled libraries: ``$EFCLAB_CACHE``, else ``~/.cache/efclab``."""
     override = os.environ.get("EFCLAB_CACHE")
     return Path(override) if override else Path.home() / ".cache" / "efclab"
+
+
+# --- symbolic functions cached on disk ------------------------------------------------------------------------
+# Building a closed loop's symbolic step in Python (the expression graph, CSE) costs 0.1-1 s a strategy, and
+# every worker process of a compare or a tuning built every loop again (20 % of a quick compare in one process).
+# The built functions are cached as CasADi's serialization under a fingerprint of what they are built from.
+
+
+class _NoCanonicalForm(TypeError):
+    """A value :func:`fingerprint` cannot describe exactly (then nothing is cached)."""
+
+
+def _canonical(value):
+    """An exact, process-independent description of a settings-like value (floats by their hex form)."""
+    if value is None or isinstance(value, bool | int | str | bytes):
+        return value
+    if isinstance(value, float):
+        return ("float", value.hex())
+    if isinstance(value, np.generic):
+        return _canonical(value.item())
+    if isinstance(value, np.ndarray):
+        data = np.ascontiguousarray(value)
+        return ("array", str(data.dtype), data.shape, hashlib.sha256(data.tobytes()).hexdigest())
+    if isinstance(value, tuple | list):
+        return (type(value).__name__, tuple(_canonical(item) for item in value))
+    if isinstance(value, dict):
+        return ("dict", tuple(sorted((repr(_canonical(key)), _canonical(item)) for key, item in value.items())))
+    kind = f"{type(value).__module__}.{type(value).__qualname__}"
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return (kind, tuple((f.name, _canonical(getattr(value, f.name))) for f in dataclasses.fields(value)))
+    if type(value).__module__.split(".")[0] == "efclab" and hasattr(value, "__dict__"):
+        # a plain efclab object (e.g. a sensing chain): its attributes; cached properties would only cause a miss
+        return (kind, tuple(sorted((name, _canonical(item)) for name, item in vars(value).items())))
+    raise _NoCanonicalForm(kind)
+
+
+@functools.lru_cache(maxsize=1)
+def source_fingerprint() -> str:
+    """sha256 of efclab's Python source and the versions of CasADi, NumPy and SciPy: what builds the functions."""
+    import scipy
+
+    digest = hashlib.sha256("\n".join([casadi.__version__, np.__version__, scipy.__version__]).encode())
+    package = Path(__file__).resolve().parent
+    for path in sorted(package.rglob("*.py")):
+        digest.update(str(path.relative_to(package)).encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def fingerprint(value) -> str | None:
+    """sha256 of ``value``'s canonical form (dataclasses by their fields, NumPy arrays by their bytes, floats
+    exactly) and of :func:`source_fingerprint`; None if some part of it has no canonical form."""
+    try:
+        description = repr(_canonical(value))
+    except _NoCanonicalForm:
+        return None
+    return hashlib.sha256(f"{source_fingerprint()}\n{description}".encode()).hexdigest()[:32]
+
+
+def cached_functions(key: str | None, build: Callable[[], tuple[casadi.Function, ...]]) -> tuple[casadi.Function, ...]:
+    """The functions ``build`` returns, read from the cache if built before under ``key`` (None: always built).
+
+    Stored as CasADi's serialization (gzip), written to a temporary file and renamed (another process may write
+    the same key); an unreadable entry is built and written again.
+    """
+    if key is None:
+        return tuple(build())
+    path = cache_directory() / "functions" / f"{key}.casadi.gz"
+    if path.exists():
+        try:
+            texts = json.loads(gzip.decompress(path.read_bytes()).decode("utf-8"))
+            return tuple(casadi.Function.deserialize(text) for text in texts)
+        except (OSError, ValueError, RuntimeError, EOFError) as error:
+            logger.warning("cached functions %s unreadable (%s): built again", path.name, error)
+    functions = tuple(build())
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handle, staged = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(gzip.compress(json.dumps([f.serialize() for f in functions]).encode("utf-8"), 6))
+        os.replace(staged, path)
+    except OSError as error:  # a read-only cache: the functions are still good
+        logger.warning("could not cache functions in %s: %s", path.parent, error)
+    return functions
 
 
 # CasADi's helpers (casadi_fmax, casadi_fmin, casadi_fabs, casadi_sq, ...) are global functions, so in a shared

@@ -48,8 +48,10 @@ from efclab.codegen import (
     CompilerSettings,
     ImplausibleStateError,
     Stepper,
+    cached_functions,
     compile_linear_stepper,
     compile_stepper,
+    fingerprint,
     first_implausible_row,
 )
 from efclab.control.base import Strategy
@@ -413,8 +415,27 @@ class ClosedLoop:
         (:meth:`vehicle_values`), ``q`` every expression of the step that depends on nothing else. With the
         exponential integrator the step is ``(z, u, q, f) -> (z_next, y, r)`` (see :meth:`stepper`).
         """
-        if self._step_functions is not None:
-            return self._step_functions
+        if self._step_functions is None:
+            step, constants = cached_functions(self._structure_fingerprint(), self._built_step_functions)
+            self._step_functions = (step, constants)
+        return self._step_functions
+
+    def _structure_fingerprint(self) -> str | None:
+        """What the symbolic step is built from (:func:`efclab.codegen.fingerprint`): dampers, strategies,
+        sensing, settings and the vehicle's structure (names, measurement and output rows, the sparsity of its
+        matrices; their values are inputs of the step)."""
+        vehicle = self.vehicle
+        structure = (
+            tuple(vehicle.coordinate_names),
+            tuple(vehicle.track_input_names),
+            tuple((name, np.asarray(row, dtype=float)) for name, row in vehicle.outputs.items()),
+            np.asarray(vehicle.damper_deflection, dtype=float),
+            np.asarray(vehicle.carbody_mount, dtype=float),
+            tuple(matrix.sparsity().serialize() for matrix in self._vehicle_matrices().values()),
+        )
+        return fingerprint(("closed-loop step", self.dampers, self.strategies, self.sensing, self.settings, structure))
+
+    def _built_step_functions(self) -> tuple[casadi.Function, casadi.Function]:
         step = self._step_expressions()
         inputs, outputs = [step["z"], step["u"]], [step["z_next"], step["y"]]
         input_names, output_names = ["z", "u", "q"], ["z_next", "y"]
@@ -434,11 +455,7 @@ class ClosedLoop:
         function = casadi.Function(
             "closed_loop_step", inputs, [casadi.densify(e) for e in expressions], input_names, output_names
         )
-        self._step_functions = (
-            function,
-            casadi.Function("closed_loop_constants", [p, v], [constants], ["p", "v"], ["q"]),
-        )
-        return self._step_functions
+        return function, casadi.Function("closed_loop_constants", [p, v], [constants], ["p", "v"], ["q"])
 
     def constants(self, parameter_vector: np.ndarray) -> np.ndarray:
         """The constants input of the compiled loop for these strategy parameters and this vehicle.

@@ -7,7 +7,7 @@ import casadi
 import numpy as np
 import pytest
 
-from efclab.codegen import ImplausibleStateError
+from efclab.codegen import ImplausibleStateError, generated_code
 from efclab.control.sensing import SensingChain, SensingSettings
 from efclab.control.strategies import make_strategy
 from efclab.errors import InputError, SimulationDivergedError
@@ -410,3 +410,28 @@ def test_compiled_loop_equals_the_virtual_machine():
     assert _relative_difference(compiled.states, interpreted.states) < 1e-12
     with pytest.raises(ValueError, match="constants"):
         loops[0].stepper().run(loops[0].initial_state(), np.zeros((3, loops[0].input_size)), np.zeros(2))
+
+
+def test_a_loop_from_the_disk_cache_is_the_loop_built(tmp_path, monkeypatch):
+    """The symbolic step read back from the cache of built functions gives the same code and the same run; a
+    changed damper or strategy gives another key (it is built, not read)."""
+    monkeypatch.setenv("EFCLAB_CACHE", str(tmp_path / "cache"))
+
+    def loop(damper=DAMPER, strategy=None):
+        strategy = strategy or make_strategy("efc", sample_time_s=1e-3)
+        return ClosedLoop(VEHICLE, [damper], [strategy], [_noisy_chain()])
+
+    built = loop()
+    step, constants = built.step_functions()
+    assert len(list((tmp_path / "cache" / "functions").iterdir())) == 1
+    read = loop()
+    assert read._structure_fingerprint() == built._structure_fingerprint()
+    read_step, read_constants = read.step_functions()
+    assert read_step is not step and generated_code(read_step) == generated_code(step)
+    assert generated_code(read_constants) == generated_code(constants)
+    track = _track(VEHICLE, 1.5, 1.0)
+    first, second = CompiledSimulator(built).simulate(track), CompiledSimulator(read).simulate(track)
+    np.testing.assert_array_equal(first.states, second.states)
+    stiffer = dataclasses.replace(DAMPER, series_stiffness_N_per_m=DAMPER.series_stiffness_N_per_m * (1 + 1e-12))
+    assert loop(stiffer)._structure_fingerprint() != built._structure_fingerprint()
+    assert loop(strategy=make_strategy("sh"))._structure_fingerprint() != built._structure_fingerprint()
