@@ -756,6 +756,7 @@ class CompiledSimulator:
         noise: np.ndarray | None = None,
         parameters: Mapping[str, float] | Sequence[Mapping[str, float]] | None = None,
         initial_state: np.ndarray | None = None,
+        keep_states: bool = True,
     ) -> SimulationResult:
         """Simulate the closed loop over the track input samples.
 
@@ -766,6 +767,9 @@ class CompiledSimulator:
         noise : optional steps x dampers x 4 measurement noise, precomputed from a numpy Generator
         parameters : values of the strategies' tunable parameters (see :meth:`ClosedLoop.parameter_vector`)
         initial_state : closed-loop state at t = 0 (default: at rest)
+        keep_states : False: the result holds the outputs and the final state only (its ``states`` has no rows).
+            The delay study's loop has 918 states (its delay lines): its 120 s runs wrote 880 MB of states that
+            nothing read.
 
         Raises
         ------
@@ -780,8 +784,9 @@ class CompiledSimulator:
             raise InputError(f"initial state must have {loop.state_size} entries, got shape {state.shape}")
         steps = track.shape[0] - 1
         chunk = loop.settings.chunk_steps
-        # Row k of all_states is the state at t_k; a chunk writes the states after its steps.
-        all_states = np.empty((steps + 1, loop.state_size))
+        # Row k of all_states is the state at t_k; a chunk writes the states after its steps (without
+        # keep_states, into the rows of one chunk, reused).
+        all_states = np.empty((steps + 1 if keep_states else min(chunk, steps) + 1, loop.state_size))
         all_states[0] = state
         outputs = np.empty((steps, len(loop.output_names)))
         bound = (2 * loop.vehicle.size, loop.settings.state_limit)
@@ -790,12 +795,18 @@ class CompiledSimulator:
         buffer = np.empty((min(chunk, steps), loop.input_size))
         for first in range(0, steps, chunk):
             stop = min(first + chunk, steps)
-            states = all_states[first + 1 : stop + 1]
+            row = first if keep_states else 0
+            states = all_states[row + 1 : row + 1 + stop - first]
             inputs = loop.input_block(track, noise_matrix, first, stop, buffer[: stop - first])
             try:
-                self.stepper.run(all_states[first], inputs, constants, states, outputs[first:stop], bound)
+                self.stepper.run(all_states[row], inputs, constants, states, outputs[first:stop], bound)
             except ImplausibleStateError as error:
                 raise divergence_error(loop, first + error.row + 1) from None
+            if not keep_states:
+                all_states[0] = states[-1]  # the next chunk's start
+        if not keep_states:
+            kept = np.empty((0, loop.state_size))
+            return simulation_result(loop, kept, outputs, all_states[0].copy(), parameter_vector, "compiled")
         return simulation_result(
             loop, all_states[:steps], outputs, all_states[steps].copy(), parameter_vector, "compiled"
         )
@@ -852,8 +863,9 @@ def divergence_error(loop: ClosedLoop, steps: int, dt: float | None = None) -> S
 def simulation_result(
     loop: ClosedLoop, states: np.ndarray, outputs: np.ndarray, final: np.ndarray, parameters: np.ndarray, kind: str
 ) -> SimulationResult:
-    """The result of a run of ``loop``: named outputs and states per control step (``kind`` names the simulator)."""
-    steps = states.shape[0]
+    """The result of a run of ``loop``: named outputs and states per control step (``kind`` names the simulator;
+    ``states`` without rows: a run that kept its outputs only)."""
+    steps = outputs.shape[0]
     dt = loop.settings.control_step_s
     metadata = {
         "simulator": kind,

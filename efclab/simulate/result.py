@@ -21,7 +21,7 @@ class SimulationResult:
     ----------
     time_s : sampling instants, s
     state_names : names of the closed-loop state (vehicle q and dq/dt, damper, controller, sensing, buffers)
-    states : the state at each instant, (steps x states)
+    states : the state at each instant, (steps x states); no rows for a run that kept its outputs only
     outputs : named signals at each instant, each (steps,): carbody mount accelerations, deflections, damper
         forces, commands, allocation factors, desired forces, track inputs, ... (names carry their units)
     final_state : the state after the last step, at t = steps*dt
@@ -40,6 +40,8 @@ class SimulationResult:
         if name in self.outputs:
             return self.outputs[name]
         if name in self.state_names:
+            if self.states.shape[0] != self.time_s.size:
+                raise KeyError(f"{name!r} is a state, and this run kept its outputs only (keep_states=False)")
             return self.states[:, self.state_names.index(name)]
         raise KeyError(f"no output or state named {name!r}; outputs: {', '.join(self.outputs)}")
 

@@ -239,7 +239,7 @@ def _run_pieces(
             samples += [np.zeros((last - first, 4))] * creep_count
             noise = np.stack(samples, axis=1)
         result = entry.simulator.simulate(
-            track.values[first : last + 1], noise=noise, parameters=parameters, initial_state=state
+            track.values[first : last + 1], noise=noise, parameters=parameters, initial_state=state, keep_states=False
         )
         for name in outputs:
             kept[name].append(result[name])

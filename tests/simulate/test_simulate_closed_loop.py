@@ -435,3 +435,19 @@ def test_a_loop_from_the_disk_cache_is_the_loop_built(tmp_path, monkeypatch):
     stiffer = dataclasses.replace(DAMPER, series_stiffness_N_per_m=DAMPER.series_stiffness_N_per_m * (1 + 1e-12))
     assert loop(stiffer)._structure_fingerprint() != built._structure_fingerprint()
     assert loop(strategy=make_strategy("sh"))._structure_fingerprint() != built._structure_fingerprint()
+
+
+def test_a_run_that_keeps_its_outputs_only_is_the_same_run():
+    """keep_states=False (the speed-varying runs): the same outputs and final state, chunk after chunk, and a
+    state asked for by name is refused rather than returned empty."""
+    settings = SimulationSettings(chunk_steps=7)  # several chunks and a short last one
+    loop = ClosedLoop(VEHICLE, [DAMPER], [make_strategy("efc", sample_time_s=1e-3)], [_noisy_chain()], settings)
+    simulator = CompiledSimulator(loop)
+    track = _track(VEHICLE, 1.5, 0.1)
+    full, outputs_only = simulator.simulate(track), simulator.simulate(track, keep_states=False)
+    for name in loop.output_names:
+        np.testing.assert_array_equal(outputs_only[name], full[name])
+    np.testing.assert_array_equal(outputs_only.final_state, full.final_state)
+    assert outputs_only.states.shape == (0, loop.state_size)
+    with pytest.raises(KeyError, match="outputs only"):
+        outputs_only[loop.state_names[0]]
