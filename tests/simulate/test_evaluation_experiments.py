@@ -42,13 +42,15 @@ def _regular_run(settings, irregularity, duration_s, strategy="efc"):
 
 def test_speed_varying_loop_with_delay_line_equals_the_constant_speed_loop():
     """The creep damping moved into speed-carrying elements, at constant speed, and the variable delay line at tap
-    0 give the constant-speed closed loop; at tap 5 they give the sensing chain's own 5 ms delay (EFC, whose
+    0 give the constant-speed closed loop; at taps 3 and 5 (the line's end) they give the sensing chain's own 3 and
+    5 ms delays (EFC, whose
     desired force the damper realises from the delayed deflection rate as well). Run in 1 s pieces."""
     irregularity = FadedIrregularity(conditions.random_track(SETTINGS.track_settings, 6, 100.0), 0.0, SPEED * 0.5)
     entry = speed_varying.speed_varying_loop("lm", "efc", DAMPER, SETTINGS, 80.0, maximum_delay_steps=5)
     profile = HeldRamp(SPEED, SPEED, 1.0, 1.0)
     names = (evaluation_settings.FRONT_FLOOR_ACCELERATION, "damper_1_force_N", "damper_2_force_N")
-    for delay_steps, settings in ((0, SETTINGS), (5, evaluation_settings.EvaluationSettings(delay_s=0.005))):
+    delays = ((0, SETTINGS), (3, evaluation_settings.EvaluationSettings(delay_s=0.003)))
+    for delay_steps, settings in (*delays, (5, evaluation_settings.EvaluationSettings(delay_s=0.005))):
         piecewise = speed_varying.simulate_speed_profile(
             entry, irregularity, profile, 3.0, names, SETTINGS, piece_s=1.0, delay_steps=delay_steps
         )
