@@ -39,3 +39,16 @@ def test_workers_must_be_positive_and_one_means_in_process():
         pass
     with open_executor(workers=1) as executor:
         assert isinstance(executor, SerialExecutor)
+
+
+def test_the_command_line_caps_blas_threads_but_keeps_a_users_choice(monkeypatch):
+    from efclab.parallel import THREAD_VARIABLES, cap_threads
+
+    for name in THREAD_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")
+    cap_threads(keep_set=True)
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "3"
+    assert all(os.environ[name] == "1" for name in THREAD_VARIABLES if name != "OPENBLAS_NUM_THREADS")
+    cap_threads()  # a worker: every variable capped
+    assert all(os.environ[name] == "1" for name in THREAD_VARIABLES)
