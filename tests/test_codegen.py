@@ -10,7 +10,7 @@ import sys
 import casadi
 import numpy as np
 
-from efclab.codegen import cached_functions, cache_directory, fingerprint, generated_code
+from efclab.codegen import cache_directory, cached_functions, fingerprint, generated_code
 
 
 @dataclasses.dataclass(frozen=True)
