@@ -416,8 +416,7 @@ class ClosedLoop:
         exponential integrator the step is ``(z, u, q, f) -> (z_next, y, r)`` (see :meth:`stepper`).
         """
         if self._step_functions is None:
-            step, constants = cached_functions(self._structure_fingerprint(), self._built_step_functions)
-            self._step_functions = (step, constants)
+            self._step_functions = cached_functions(self._structure_fingerprint(), self._built_step_functions)
         return self._step_functions
 
     def _structure_fingerprint(self) -> str | None:
@@ -804,12 +803,11 @@ class CompiledSimulator:
                 raise divergence_error(loop, first + error.row + 1) from None
             if not keep_states:
                 all_states[0] = states[-1]  # the next chunk's start
-        if not keep_states:
-            kept = np.empty((0, loop.state_size))
-            return simulation_result(loop, kept, outputs, all_states[0].copy(), parameter_vector, "compiled")
-        return simulation_result(
-            loop, all_states[:steps], outputs, all_states[steps].copy(), parameter_vector, "compiled"
-        )
+        if keep_states:
+            kept, final = all_states[:steps], all_states[steps].copy()
+        else:
+            kept, final = np.empty((0, loop.state_size)), all_states[0].copy()
+        return simulation_result(loop, kept, outputs, final, parameter_vector, "compiled")
 
     def simulate_many(
         self,
