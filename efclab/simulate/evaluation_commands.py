@@ -101,9 +101,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     compare.add_argument(
         "--workers",
         type=int,
-        default=1,
-        help="worker processes for the runs (default 1: each worker builds every strategy's loop again, which a "
-        "small job does not repay; the same files with any number)",
+        default=None,
+        help="worker processes for the runs (default: one per CPU; 1: in this process, which a small job without "
+        "the ramp and the delay study is faster in: a worker costs ~2 s to start; the same files with any number)",
     )
     compare.add_argument("--json", action="store_true", help="print a JSON summary")
     _add_common(compare)
@@ -239,7 +239,7 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
     import dataclasses
 
     from efclab.fileio import manifest, write_json_atomic
-    from efclab.parallel import open_executor
+    from efclab.parallel import available_cpus, open_executor
     from efclab.simulate.compare import CompareSettings, run_compare, write_compare
     from efclab.simulate.conditions import check_condition
     from efclab.simulate.damper_choice import describe_damper, load_damper
@@ -267,7 +267,7 @@ def run_compare_command(arguments: argparse.Namespace) -> int:
     )
     for profile, speed in settings.conditions:
         check_condition(profile, speed)
-    workers = check_range(arguments.workers, "--workers", 1, 64)
+    workers = available_cpus() if arguments.workers is None else check_range(arguments.workers, "--workers", 1, 64)
     damper = load_damper(arguments.damper)
     quiet = arguments.json or not sys.stderr.isatty()
 
