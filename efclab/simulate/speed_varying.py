@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 from collections.abc import Mapping, Sequence
@@ -186,6 +187,24 @@ def simulate_speed_profile(
     return _run_pieces(finer, *arguments, delay_steps)[0]
 
 
+@functools.lru_cache(maxsize=4)
+def _shared_track(
+    names: tuple[str, ...],
+    distances: tuple[float, ...],
+    irregularity: TrackIrregularity,
+    speed_profile: SpeedProfile,
+    steps: int,
+    dt: float,
+):
+    """The track inputs of a speed profile, computed once per process and shared (read-only) by every run on it:
+    the delay study's 11 delays and every strategy ride the same sinusoid at the same speeds (its synthesis was
+    12 % of a full compare)."""
+    track = track_input_series(names, distances, irregularity, speed_profile, np.arange(steps + 1) * dt)
+    for array in (track.values, track.rates):
+        array.flags.writeable = False
+    return track
+
+
 def _run_pieces(
     entry: _SpeedVaryingLoop,
     irregularity: TrackIrregularity,
@@ -206,13 +225,12 @@ def _run_pieces(
     if total_steps < 1:
         raise InputError(f"duration {duration_s} s is shorter than one control step")
     time_s = np.arange(total_steps + 1) * dt
-    track = track_input_series(
-        tuple(entry.vehicle.track_input_names),
-        wheelset_distances_m(entry.vehicle),
-        irregularity,
-        speed_profile,
-        time_s,
-    )
+    names = tuple(entry.vehicle.track_input_names)
+    distances = tuple(float(d) for d in wheelset_distances_m(entry.vehicle))
+    try:
+        track = _shared_track(names, distances, irregularity, speed_profile, total_steps, dt)
+    except TypeError:  # an irregularity that is not hashable (a sampled one): not shared
+        track = track_input_series(names, distances, irregularity, speed_profile, time_s)
     boundaries = sorted({0, total_steps, *(round(b / dt) for b in breaks_s if 0 < b < duration_s)})
     piece_steps = max(1, round(piece_s / dt))
     cuts = []

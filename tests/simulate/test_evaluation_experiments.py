@@ -274,3 +274,20 @@ def test_the_seed_table_on_a_pool_is_the_serial_table_row_for_row():
     assert len(serial) == 2 * 3
     assert list(serial["strategy"]) == list(pooled["strategy"])
     assert serial.equals(pooled)
+
+
+def test_runs_on_one_speed_profile_share_its_track_inputs_read_only():
+    """The delay study's runs and strategies ride one sinusoid at one speed profile: its inputs are made once per
+    process, equal to a fresh synthesis, and cannot be changed by a run."""
+    vehicle = conditions.condition_vehicle("lm", 80.0)
+    names = tuple(vehicle.track_input_names)
+    distances = tuple(float(d) for d in conditions.wheelset_distances_m(vehicle))
+    profile = HeldRamp(SPEED, SPEED + 2.0, 1.0, 2.0)
+    track = ramp_and_delay.sinusoid_track(10.0, 0.004, SPEED * 0.5)
+    shared = speed_varying._shared_track(names, distances, track, profile, 3000, 1e-3)
+    assert speed_varying._shared_track(names, distances, track, profile, 3000, 1e-3) is shared
+    fresh = track_input_series(names, distances, track, profile, np.arange(3001) * 1e-3)
+    np.testing.assert_array_equal(shared.values, fresh.values)
+    np.testing.assert_array_equal(shared.rates, fresh.rates)
+    with pytest.raises(ValueError):
+        shared.values[0, 0] = 1.0
