@@ -442,6 +442,7 @@ def test_no_process_of_a_tuning_run_outlives_it(tmp_path, sent, status):
     finally:
         for line in _processes_of_group(process.pid):
             os.kill(int(line.split()[0]), signal.SIGKILL)
+        process.communicate(timeout=10)  # reaped and its pipe closed: a failure here stays this test's
 
 
 SIGTERM_DURING_A_WRITE = r"""
