@@ -401,6 +401,13 @@ def _wait_for_workers(group: int, count: int, timeout_s: float = 60.0) -> None:
     raise AssertionError(f"the workers did not start: {_processes_of_group(group)}")
 
 
+def _ctrl_c_at_its_default() -> None:
+    """In the child before exec: SIGINT at its default action, so that Python installs its Ctrl-C handler. A test
+    run started as a background job (``pytest &`` in a script) has SIGINT ignored, every child inherits that, and
+    the tuning run would rightly ignore the test's Ctrl-C."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads process groups from /proc")
 @pytest.mark.parametrize(("sent", "status"), [(signal.SIGTERM, 143), (signal.SIGINT, 130), (signal.SIGKILL, -9)])
 def test_no_process_of_a_tuning_run_outlives_it(tmp_path, sent, status):
@@ -424,6 +431,7 @@ def test_no_process_of_a_tuning_run_outlives_it(tmp_path, sent, status):
         start_new_session=True,  # its own process group: the workers and the tracker are found by it
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
+        preexec_fn=_ctrl_c_at_its_default,
     )
     try:
         _wait_for_workers(process.pid, 2)
