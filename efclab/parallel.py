@@ -188,17 +188,13 @@ def open_executor(workers: int | None = None, scheduler: str | None = None) -> I
     if count == 1:
         yield SerialExecutor()
         return
-    others = set(multiprocessing.active_children())
     pool = process_pool(count)
     try:
         yield pool
     except BaseException:
         # Interrupted (Ctrl-C, SIGTERM via efclab.cli) or failed: do not wait for the running tasks, which may take
-        # minutes; end the workers now. ProcessPoolExecutor has no public terminate before Python 3.14. A Ctrl-C
-        # while the pool starts its workers can land between a worker's start and its entry in the pool's table:
-        # that worker is ended too (it is this process's child, and the interpreter's exit would wait for it).
-        workers = set(getattr(pool, "_processes", {}).values()) | (set(multiprocessing.active_children()) - others)
-        for process in workers:
+        # minutes; end the workers now. ProcessPoolExecutor has no public terminate before Python 3.14.
+        for process in list(getattr(pool, "_processes", {}).values()):
             process.terminate()
         raise
     finally:
