@@ -78,3 +78,19 @@ def test_broken_identify_results_are_named(tmp_path, file, change, message):
     change(pd.read_csv(path)).to_csv(path, index=False)
     with pytest.raises(InputError, match=message):
         load_identify(tmp_path)
+
+
+def test_the_parameter_table_gives_each_standard_error_or_why_there_is_none():
+    from efclab.reports.sections.identify import _parameters
+
+    damper = {
+        "parameters": {
+            "exponent_n": {"value": 1.0, "unit": "1", "standard_error": None, "note": "at a bound of the fit: no s.e."},
+            "k1_N_per_m": {"value": 244.47, "unit": "N/m", "standard_error": 35.87, "note": ""},
+            "kf_per_m": {"value": 6.87, "unit": "1/m", "standard_error": None, "note": "acts on no simulated force"},
+        }
+    }
+    rows = {row[0]: row[1:] for row in _parameters(damper)}
+    assert rows["exponent_n"][1:] == ("on a bound", "1")
+    assert rows["k1_N_per_m"] == ("244.5", "± 35.87", "N/m")
+    assert rows["kf_per_m"][1] == "no effect"

@@ -139,20 +139,34 @@ def load_identify(results_directory: Path) -> SectionData:
     return SectionData(content=content, files=tuple(files), notes=tuple(notes))
 
 
-def _parameters(damper: dict) -> list[tuple[str, str, str]]:
-    """(name, value, unit) rows of ``damper["parameters"]``, whatever nesting of value/unit it uses."""
+def _standard_error(entry: dict) -> str:
+    """The s.e. cell of a parameter: its standard error, else why it has none (on a bound, no effect)."""
+    error = entry.get("standard_error")
+    if isinstance(error, int | float) and not isinstance(error, bool):
+        return f"± {_format_value(error)}"
+    note = str(entry.get("note", ""))
+    if "bound" in note:
+        return "on a bound"
+    if "acts on no" in note:
+        return "no effect"
+    return "—"
+
+
+def _parameters(damper: dict) -> list[tuple[str, str, str, str]]:
+    """(name, value, standard error, unit) rows of ``damper["parameters"]``, whatever nesting of value/unit it
+    uses."""
     parameters = damper.get("parameters")
-    rows: list[tuple[str, str, str]] = []
+    rows: list[tuple[str, str, str, str]] = []
 
     def visit(prefix: str, value) -> None:
         if isinstance(value, dict) and "value" in value:
             unit = str(value.get("unit", value.get("units", "")))
-            rows.append((prefix, _format_value(value["value"]), unit))
+            rows.append((prefix, _format_value(value["value"]), _standard_error(value), unit))
         elif isinstance(value, dict):
             for key, item in value.items():
                 visit(f"{prefix}.{key}" if prefix else str(key), item)
         else:
-            rows.append((prefix, _format_value(value), ""))
+            rows.append((prefix, _format_value(value), "—", ""))
 
     if isinstance(parameters, dict):
         visit("", parameters)
@@ -164,13 +178,15 @@ def _parameters(damper: dict) -> list[tuple[str, str, str]]:
     law = (model.get("hysteresis") or {}).get("current_law") or {}
     for name, entry in law.items():
         if isinstance(entry, dict) and "coefficients" in entry:
-            rows.append((f"{name} (c0, c1 i, ...)", _format_value(entry["coefficients"]), str(entry.get("unit", ""))))
+            rows.append(
+                (f"{name} (c0, c1 i, ...)", _format_value(entry["coefficients"]), "—", str(entry.get("unit", "")))
+            )
     lag = model.get("lag") or {}
     for key, unit in (("pole_time_constants_s", "s"), ("zero_time_constant_s", "s"), ("delay_s", "s"), ("t90_s", "s")):
         if key in lag:
-            rows.append((f"lag {key.removesuffix('_s')}", _format_value(lag[key]), unit))
+            rows.append((f"lag {key.removesuffix('_s')}", _format_value(lag[key]), "—", unit))
     if "force_scale" in model:
-        rows.append(("force scale lab -> vehicle", _format_value(model["force_scale"]), "–"))
+        rows.append(("force scale lab -> vehicle", _format_value(model["force_scale"]), "—", "–"))
     return rows
 
 
@@ -278,10 +294,10 @@ def _fit_table_pages(fit, parameters, pages: PageCollector) -> None:
         draw_table(
             figure.add_axes((left + 0.62 * width, bottom, 0.38 * width, height)),
             Table(
-                columns=["Parameter", "Value", "Unit"],
+                columns=["Parameter", "Value", "s.e.", "Unit"],
                 rows=shown,
-                column_weights=[1.2, 1.0, 0.7],
-                caption="Identified model (damper.json)",
+                column_weights=[1.2, 0.8, 0.7, 0.6],
+                caption="Identified model (damper.json; s.e.: the standard error)",
             ),
             font_size=8,
             row_height=min(0.05, 0.9 / (len(shown) + 1)),
