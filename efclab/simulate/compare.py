@@ -359,43 +359,23 @@ def seed_table(
         (seed, rows + [(profile, speed, "efc", c) for profile, speed in conditions for c in controllers])
         for seed, rows in tasks
     ]
-    total = sum(len(rows) for _, rows in tasks)
-    done = 0
-
-    def finished() -> None:
-        nonlocal done
-        done += 1
-        if progress is not None:
-            progress(done, total)
-
-    if executor is None:
-        results = []
-        for seed, rows in tasks:
-            indices = []
-            for profile, speed, name, controller in rows:
-                indices.append(_seed_row(profile, speed, name, seed, damper, settings, controller))
-                finished()
-            results.append(indices)
+    flat = [(seed, row) for seed, rows in tasks for row in rows]
+    if executor is None:  # computed as they are read (the progress follows)
+        outcomes = (_seed_row(p, s, n, seed, damper, settings, c) for seed, (p, s, n, c) in flat)
     else:
-        futures = [
-            [
-                executor.submit(_seed_row, profile, speed, name, seed, damper, settings, controller)
-                for profile, speed, name, controller in rows
-            ]
-            for seed, rows in tasks
-        ]
-        results = []
-        for row_futures in futures:
-            indices = []
-            for future in row_futures:
-                indices.append(future.result())
-                finished()
-            results.append(indices)
-    frames = []
-    for (seed, _), indices in zip(tasks, results, strict=True):
-        frame = IndexTable(tuple(indices)).to_pandas()
+        futures = [executor.submit(_seed_row, p, s, n, seed, damper, settings, c) for seed, (p, s, n, c) in flat]
+        outcomes = (future.result() for future in futures)
+    rows_done = []
+    for outcome in outcomes:
+        rows_done.append(outcome)
+        if progress is not None:
+            progress(len(rows_done), len(flat))
+    frames, first = [], 0
+    for seed, rows in tasks:
+        frame = IndexTable(tuple(rows_done[first : first + len(rows)])).to_pandas()
         frame.insert(0, "seed", seed)
         frames.append(frame)
+        first += len(rows)
     return pandas.concat(frames, ignore_index=True)
 
 

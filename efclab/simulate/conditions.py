@@ -165,7 +165,11 @@ def condition_track(profile: str, speed_km_per_h: float, seed: int, settings: Ev
     """:func:`condition_track_inputs` of a condition's vehicle, computed once per process: every strategy and
     parameter set of a condition and seed runs on the same track (a compare table ran the irregularity synthesis
     once per strategy: 10 % of a quick compare). Read-only: its arrays are shared."""
-    track = condition_track_inputs(condition_vehicle(profile, speed_km_per_h), seed, settings)
+    return read_only(condition_track_inputs(condition_vehicle(profile, speed_km_per_h), seed, settings))
+
+
+def read_only(track: TrackInputSeries) -> TrackInputSeries:
+    """``track`` with its arrays made read-only, to be shared by the runs of a process (caches)."""
     for array in (track.time_s, track.values, track.rates):
         array.setflags(write=False)
     return track

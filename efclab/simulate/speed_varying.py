@@ -25,6 +25,7 @@ from efclab.simulate.conditions import (
     MINIMUM_SUBSTEPS,
     SUBSTEP_DEFLECTION_RATE_M_PER_S,
     condition_vehicle,
+    read_only,
     seed_generators,
     stable_substeps,
     wheelset_distances_m,
@@ -199,10 +200,7 @@ def _shared_track(
     """The track inputs of a speed profile, computed once per process and shared (read-only) by every run on it:
     the delay study's 11 delays and every strategy ride the same sinusoid at the same speeds (its synthesis was
     12 % of a full compare)."""
-    track = track_input_series(names, distances, irregularity, speed_profile, np.arange(steps + 1) * dt)
-    for array in (track.values, track.rates):
-        array.flags.writeable = False
-    return track
+    return read_only(track_input_series(names, distances, irregularity, speed_profile, np.arange(steps + 1) * dt))
 
 
 def _run_pieces(
