@@ -67,6 +67,10 @@ class HysteresisFitSettings:
     shape_ratio_bounds : bounds of r = xi/gamma (physical range: above -1)
     max_iterations : IPOPT iteration limit per start (the only limit: no wall-time cap, so the result does not
         depend on the machine's load)
+    abandon_after_iterations : a start other than the data-based one whose objective after this many iterations
+        is still above the data-based start point's (before any iteration) is abandoned: it has not yet reached
+        what the first guess gives for free (the full run's drawn start: 1.2 after 30 iterations against 0.51,
+        and 1.19 after 100); None: every start runs to IPOPT's end
     start_spread : standard deviation of the log-perturbation of the starts around the data-based guess
     compiled : compile the sample function and its Jacobian to native code (cached); False: CasADi's VM
     monotone : constrain F_y, c0 and c1 not to decrease with current anywhere in 0–1 A (else the force,
@@ -87,6 +91,7 @@ class HysteresisFitSettings:
     fit_exponent: bool = True
     shape_ratio_bounds: tuple[float, float] = (-0.95, 3.0)
     max_iterations: int = 100
+    abandon_after_iterations: int | None = 30
     start_spread: float = 0.5
     compiled: bool = True
     monotone: bool = True
@@ -106,6 +111,10 @@ class HysteresisFitSettings:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"HysteresisFitSettings.{name} must be a positive integer, got {value!r}")
+        if self.abandon_after_iterations is not None and not (
+            isinstance(self.abandon_after_iterations, int) and self.abandon_after_iterations >= 1
+        ):
+            raise ValueError("HysteresisFitSettings.abandon_after_iterations must be None or a positive integer")
         if self.warm_up_s is not None and not (math.isfinite(self.warm_up_s) and self.warm_up_s >= 0):
             raise ValueError("HysteresisFitSettings.warm_up_s must be >= 0 or None")
         if self.fit_duration_s is not None and not self.fit_duration_s > 0:

@@ -225,6 +225,49 @@ class _Callback(casadi.Callback):
         return [arguments[2] * r for r in results] if self.scaled else results
 
 
+# IPOPT's status of a start stopped by HysteresisFitSettings.abandon_after_iterations
+ABANDONED_STATUS = "Abandoned_Above_Data_Based_Start"
+
+
+class _AbandonWatch(casadi.Callback):
+    """IPOPT's iteration callback: stops the start if its objective at iteration ``iterations`` is above ``bar``
+    (a number of the problem, not of time or of other starts: the same start ends the same way anywhere)."""
+
+    def __init__(self, variables: int, constraints: int, iterations: int):
+        casadi.Callback.__init__(self)
+        self.sizes = {"x": variables, "f": 1, "g": constraints, "lam_x": variables, "lam_g": constraints, "lam_p": 0}
+        self.iterations = iterations
+        self.bar = math.inf
+        self.calls = 0
+        self.abandoned = False
+        self.construct("efclab_abandon_watch", {})
+
+    def reset(self, bar: float) -> None:
+        self.bar, self.calls, self.abandoned = bar, 0, False
+
+    def get_n_in(self):
+        return casadi.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return casadi.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "stop"
+
+    def get_sparsity_in(self, i):
+        return casadi.Sparsity.dense(self.sizes[casadi.nlpsol_out(i)], 1)
+
+    def eval(self, arguments):
+        iteration, self.calls = self.calls, self.calls + 1  # IPOPT calls it once per iteration, from iteration 0
+        if iteration == self.iterations and float(arguments[1]) > self.bar:
+            self.abandoned = True
+            return [1]
+        return [0]
+
+
 class _GaussNewtonCallbacks:
     """IPOPT's gradient, constraint Jacobian and Hessian sharing one evaluation of ``derivatives (w) -> (f,
     grad f, g, J_g, triu H)`` per point (cached on the point's bytes: IPOPT asks for the three at the same point
@@ -460,12 +503,17 @@ class HysteresisProblem:
             "ipopt.acceptable_obj_change_tol": 1e-6,
             "ipopt.mu_strategy": "adaptive",
         }
+        watch = None
+        if settings.abandon_after_iterations is not None:
+            watch = _AbandonWatch(self.variable_count, lower_constraints.size, settings.abandon_after_iterations)
+            options["iteration_callback"] = watch
         # IPOPT's linear solver runs on CasADi's OpenBLAS, loaded with the plugin: one thread here as in a capped
         # worker (efclab.parallel), so a start gives the same bytes wherever it runs (the KKT systems are small)
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
         return {
             "solver": casadi.nlpsol("bouc_wen_fit", "ipopt", nlp, options),
             "callbacks": callbacks,  # the solver holds them by reference only
+            "watch": watch,
             "residuals": casadi.Function("weighted_residuals", [w], [residual]),
             "lower": np.concatenate(lower),
             "upper": np.concatenate(upper),
@@ -525,11 +573,26 @@ class HysteresisProblem:
         LOGGER.info("on their bounds: %s (objective %.10g -> %.10g)", ", ".join(names), objective, snapped_objective)
         return snapped, snapped_variables, snapped_objective
 
+    def _inside_bounds(self, theta: np.ndarray) -> np.ndarray:
+        lower, upper = self.law_map.bounds()
+        return np.clip(theta, lower + 1e-6, upper - 1e-6)
+
+    @functools.cached_property
+    def guess_objective(self) -> float:
+        """The objective at the data-based start point (start 0 before its first iteration): the bar of
+        ``HysteresisFitSettings.abandon_after_iterations``."""
+        theta = self._inside_bounds(self.law_map.initial_guess(self.tests))
+        return float(casadi.sumsqr(self._nlp["residuals"](self.initial_variables(theta))))
+
     def solve(self, theta_initial: np.ndarray, start_index: int) -> StartResult:
+        """Start ``start_index`` from ``theta_initial`` (0: the data-based start, never abandoned)."""
         began = time.perf_counter()
         lower, upper = self._nlp["lower"], self._nlp["upper"]
-        theta_initial = np.clip(theta_initial, lower[: theta_initial.size] + 1e-6, upper[: theta_initial.size] - 1e-6)
+        theta_initial = self._inside_bounds(theta_initial)
+        watch = self._nlp["watch"]
         try:
+            if watch is not None:
+                watch.reset(self.guess_objective if start_index > 0 else math.inf)
             w0 = self.initial_variables(theta_initial)
             solution = self.solver(
                 x0=w0, lbx=lower, ubx=upper, lbg=self._nlp["lower_constraints"], ubg=self._nlp["upper_constraints"]
@@ -539,6 +602,8 @@ class HysteresisProblem:
             objective = float(solution["f"])
             status = str(stats.get("return_status", "unknown"))
             success = bool(stats.get("success", False)) or status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+            if watch is not None and watch.abandoned:
+                status, success = ABANDONED_STATUS, False
             iterations = int(stats.get("iter_count", -1))
             variables = np.asarray(solution["x"], dtype=float).ravel()
             theta, variables, objective = self._on_bounds(theta, variables, objective)

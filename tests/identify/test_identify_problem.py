@@ -103,3 +103,40 @@ def test_parameters_left_next_to_a_bound_are_put_on_it():
     w = problem.initial_variables(interior)
     unchanged, _, _ = problem._on_bounds(interior, w, 1.0)
     np.testing.assert_array_equal(unchanged, interior)
+
+
+def test_a_start_that_has_not_reached_the_data_based_start_is_abandoned():
+    """HysteresisFitSettings.abandon_after_iterations: a drawn start whose objective after that many iterations is
+    still above the data-based start point's is stopped there (and loses to any start that ran to the end); a
+    start that is below it runs on, and the data-based start itself is never abandoned."""
+    import dataclasses
+
+    from efclab.identify.problem import ABANDONED_STATUS
+
+    rng = np.random.default_rng(7)
+    tests = [test for test, _ in sine_tests(TRUE_LAW, 0.01, 2.0, (0.0, 1.0), 1.5, 1000.0, 0.01, rng)]
+    settings = HysteresisFitSettings(
+        starts=2, warm_up_s=0.25, fit_duration_s=0.5, shooting_interval=50, abandon_after_iterations=3
+    )
+    prepared = [prepare_test(t, settings.warm_up_s) for t in tests]
+    problem = HysteresisProblem(prepared, settings)
+    law_map = problem.law_map
+    lower, upper = law_map.bounds()
+    guess = law_map.initial_guess(problem.tests)
+    far = lower + 0.98 * (upper - lower)  # every parameter near its upper bound: a poor start
+    w_far = problem.initial_variables(np.clip(far, lower + 1e-6, upper - 1e-6))
+    assert float(casadi.sumsqr(problem._nlp["residuals"](w_far))) > problem.guess_objective
+
+    abandoned = problem.solve(far, 1)
+    assert abandoned.status == ABANDONED_STATUS and not abandoned.success
+    assert abandoned.iterations == 3 and abandoned.objective > problem.guess_objective
+
+    from_guess = problem.solve(guess, 1)  # drawn, but below the bar after 3 iterations: runs on
+    assert from_guess.status != ABANDONED_STATUS and from_guess.iterations > 3
+    assert from_guess.objective < problem.guess_objective
+
+    exempt = problem.solve(far, 0)  # the data-based start's index: never abandoned
+    assert exempt.status != ABANDONED_STATUS and exempt.iterations > 3
+
+    unwatched = HysteresisProblem(prepared, dataclasses.replace(settings, abandon_after_iterations=None))
+    assert unwatched._nlp["watch"] is None and unwatched.solve(far, 1).iterations > 3
