@@ -15,4 +15,3 @@ def test_no_module_imports_itself_through_others():
             if chain is not None:
                 circles.append(" -> ".join((module, *chain)))
     assert circles == []
-
