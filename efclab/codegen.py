@@ -44,6 +44,77 @@ PLACEHOLDER_NAME = "efclab_compiled_function"
 
 
 @dataclasses.dataclass(frozen=True)
+class DelayLine:
+    """A tapped delay line in a stepper's state, shifted and tapped by the loop (O(1) of arithmetic a step: done
+    inside a symbolic step, a tap chosen at run time costs a product per age and signal, and the shift a copy per
+    register: the delay study's 100-step line made the loop 3.3x slower).
+
+    Absolute state indices: ``tap`` (the age picked, a whole number 0..length, constant over a run), ``started``
+    (0 before the first step, 1 after), ``picked`` (``signals`` entries) and ``registers`` (``signals`` blocks of
+    ``length``: the samples from 1 .. length steps ago, newest first), the registers at the end of the state: the
+    step gives the state without them, and writes this step's samples into ``picked``. After each step the loop
+    (:meth:`after_step`, the same in the compiled C) shifts the registers and puts those samples in front (on the
+    first step, ``started`` = 0 in the step's state, it fills every register with them: the line starts in the
+    steady state), then writes the samples of age ``tap`` for the next step into ``picked`` (tap >= 1; the step
+    reads them once started, its own samples otherwise).
+    """
+
+    tap: int
+    started: int
+    picked: int
+    registers: int
+    length: int
+    signals: int
+
+    @property
+    def size(self) -> int:
+        """Number of registers."""
+        return self.signals * self.length
+
+    def after_step(self, state: np.ndarray, next_state: np.ndarray) -> None:
+        """The loop's work after a step from ``state`` to ``next_state`` (its registers written here, in place)."""
+        registers = slice(self.registers, self.registers + self.size)
+        blocks = next_state[registers].reshape(self.signals, self.length)
+        newest = next_state[self.picked : self.picked + self.signals]
+        if state[self.started] > 0.5:
+            blocks[:, 1:] = state[registers].reshape(self.signals, self.length)[:, :-1]
+            blocks[:, 0] = newest
+        else:
+            blocks[:] = newest[:, None]
+        tap = _line_tap(state[self.tap], self.length)
+        if tap >= 1:
+            next_state[self.picked : self.picked + self.signals] = blocks[:, tap - 1]
+
+    def code(self) -> str:
+        """:meth:`after_step` in C, with ``x`` the step's state and ``x_next`` its result (int ``a``, ``s``, long
+        ``tap`` declared, string.h included); a tap outside 0..length sets ``flag`` 3 and leaves the loop."""
+        registers, length, signals, picked = self.registers, self.length, self.signals, self.picked
+        return f"""
+      for (s = 0; s < {signals}; ++s) {{
+        casadi_real* block = x_next + {registers} + s * {length};
+        if (x[{self.started}] > 0.5)
+          memcpy(block + 1, x + {registers} + s * {length}, sizeof(casadi_real) * {length - 1});
+        else
+          for (a = 1; a < {length}; ++a) block[a] = x_next[{picked} + s];
+        block[0] = x_next[{picked} + s];
+      }}
+      tap = lround(x[{self.tap}]);
+      if (tap < 0 || tap > {length}) {{
+        flag = 3;
+        break;
+      }}
+      if (tap >= 1)
+        for (s = 0; s < {signals}; ++s) x_next[{picked} + s] = x_next[{registers} + s * {length} + tap - 1];"""
+
+
+def _line_tap(value: float, length: int) -> int:
+    tap = int(round(float(value)))
+    if not 0 <= tap <= length:
+        raise ValueError(f"delay-line tap {value} outside 0..{length}")
+    return tap
+
+
+@dataclasses.dataclass(frozen=True)
 class CompilerSettings:
     """How to compile generated code.
 
@@ -246,6 +317,7 @@ _CHECK_LAST_ROW = """
 # of memory.
 _STEPPER_LOOP = """
 #include <stdlib.h>
+#include <string.h>
 CASADI_SYMBOL_EXPORT int PLACEHOLDER_runRUN_ARGUMENTS {
   const casadi_real* arg[ARGUMENTS];
   casadi_real* res[RESULTS];
@@ -269,6 +341,7 @@ CHECK_ROW
       flag = 1;
       break;
     }
+DELAY_LINES
   }
 CHECK_LAST_ROW
   free(iw);
@@ -276,6 +349,18 @@ CHECK_LAST_ROW
   return flag;
 }
 """
+
+
+def _delay_lines_code(lines: tuple[DelayLine, ...]) -> str:
+    if not lines:
+        return ""
+    body = "".join(line.code() for line in lines)
+    return f"""    {{
+      const casadi_real* x = arg[0];
+      casadi_real* x_next = res[0];
+      int a, s;
+      long tap;{body}
+    }}"""
 
 
 class ImplausibleStateError(ArithmeticError):
@@ -312,10 +397,11 @@ class Stepper:
     state_size, input_size, constant_size, output_size : the step function's dimensions
     """
 
-    def __init__(self, function: casadi.Function, name: str, run: object | None):
+    def __init__(self, function: casadi.Function, name: str, run: object | None, lines: tuple[DelayLine, ...] = ()):
         self.function = function
         self.name = name
         self._run = run
+        self.lines = lines
         self.state_size = int(function.numel_in(0))
         self.input_size = int(function.numel_in(1))
         self.constant_size = int(function.numel_in(2))
@@ -378,12 +464,25 @@ class Stepper:
         )
         if flag == 2:
             raise ImplausibleStateError(int(stopped.value))
+        if flag == 3:
+            raise ValueError(f"stepper {self.name}: a delay-line tap outside its line")
         if flag != 0:
             raise RuntimeError(f"compiled stepper {self.name} failed (code {flag})")
         return states, outputs
 
     def _run_on_virtual_machine(self, x0, inputs, constants) -> tuple[np.ndarray, np.ndarray]:
         steps = inputs.shape[0]
+        if self.lines:  # the loop's work between steps: one step at a time
+            states, outputs = np.empty((steps, self.state_size)), np.empty((steps, self.output_size))
+            state = x0
+            stepped = int(self.function.numel_out(0))
+            for k in range(steps):
+                next_state, output = self.function(state, inputs[k], constants)
+                states[k, :stepped], outputs[k] = np.asarray(next_state).ravel(), np.asarray(output).ravel()
+                for line in self.lines:
+                    line.after_step(state, states[k])
+                state = states[k]
+            return states, outputs
         if steps not in self._accumulated:
             self._accumulated[steps] = self.function.mapaccum("stepper", steps)
         states, outputs = self._accumulated[steps](x0, inputs.T, np.tile(constants[:, None], (1, steps)))
@@ -401,8 +500,11 @@ def _require_dense_columns(function: casadi.Function, caller: str) -> None:
                 raise ValueError(f"{caller}: {kind} {index} of {function.name()} must be a dense column")
 
 
-def compile_stepper(function: casadi.Function, settings: CompilerSettings | None = None) -> Stepper:
-    """A compiled (cached) loop in C around ``function`` ``(x, u, q) -> (x_next, y)``, all dense vectors.
+def compile_stepper(
+    function: casadi.Function, settings: CompilerSettings | None = None, lines: tuple[DelayLine, ...] = ()
+) -> Stepper:
+    """A compiled (cached) loop in C around ``function`` ``(x, u, q) -> (x_next, y)``, all dense vectors, with the
+    taps of the state's delay ``lines`` picked after each step (:class:`DelayLine`).
 
     Without a working C compiler the same loop runs on CasADi's virtual machine (a warning says so).
     """
@@ -410,10 +512,22 @@ def compile_stepper(function: casadi.Function, settings: CompilerSettings | None
     if function.n_in() != 3 or function.n_out() != 2:
         raise ValueError("compile_stepper needs a function (x, u, q) -> (x_next, y)")
     _require_dense_columns(function, "compile_stepper")
-    if function.numel_out(0) != function.numel_in(0):
-        raise ValueError("compile_stepper: x_next must have the size of x")
+    lines = tuple(lines)
+    stepped = function.numel_in(0) - sum(line.size for line in lines)
+    if function.numel_out(0) != stepped:
+        raise ValueError("compile_stepper: x_next must have the size of x (less the delay lines' registers)")
+    for line in lines:
+        if not (0 <= min(line.tap, line.started, line.picked) and max(line.tap, line.started) < stepped):
+            raise ValueError("compile_stepper: a delay line's tap, flag or picked samples outside the stepped state")
+        if line.picked + line.signals > stepped:
+            raise ValueError("compile_stepper: a delay line's picked samples outside the stepped state")
+    end = stepped
+    for registers, size in sorted((line.registers, line.size) for line in lines):
+        if registers != end:
+            raise ValueError("compile_stepper: the delay lines' registers must fill the end of the state, in turn")
+        end += size
     if not settings.enabled:
-        return Stepper(function, "virtual-machine", None)
+        return Stepper(function, "virtual-machine", None, lines)
     sizes = {
         "ARGUMENTS": function.sz_arg(),
         "RESULTS": function.sz_res(),
@@ -423,10 +537,10 @@ def compile_stepper(function: casadi.Function, settings: CompilerSettings | None
         "INPUT_SIZE": function.numel_in(1),
         "OUTPUT_SIZE": function.numel_out(1),
     }
-    loop = _loop_code(_STEPPER_LOOP)
+    loop = _loop_code(_STEPPER_LOOP.replace("DELAY_LINES", _delay_lines_code(lines)))
     for key, value in sizes.items():
         loop = loop.replace(key, str(int(value)))
-    return _loaded_stepper(function, cached_library(generated_code(function) + loop, settings))
+    return _loaded_stepper(function, cached_library(generated_code(function) + loop, settings), lines)
 
 
 # The loop of compile_linear_stepper. The dense linear update is plain C: the matrices are copied once per call into
@@ -594,20 +708,22 @@ def _loop_code(loop: str) -> str:
     return (_PLAUSIBILITY_CHECK + loop.replace("CHECK_ROW", _CHECK_ROW)).replace("PLACEHOLDER", PLACEHOLDER_NAME)
 
 
-def _loaded_stepper(function: casadi.Function, built: tuple[str, Path] | None) -> Stepper:
+def _loaded_stepper(
+    function: casadi.Function, built: tuple[str, Path] | None, lines: tuple[DelayLine, ...] = ()
+) -> Stepper:
     """The Stepper of a compiled library's ``<name>_run``, or of the virtual machine if there is none."""
     if built is None:
-        return Stepper(function, "virtual-machine", None)
+        return Stepper(function, "virtual-machine", None, lines)
     name, library = built
     try:
         run = getattr(ctypes.CDLL(str(library)), f"{name}_run")
     except (OSError, AttributeError) as error:
         logger.warning("loading %s failed, using CasADi's virtual machine instead: %s", library, error)
-        return Stepper(function, "virtual-machine", None)
+        return Stepper(function, "virtual-machine", None, lines)
     run.restype = ctypes.c_int
     run.argtypes = [ctypes.c_void_p] * 5 + [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double, ctypes.c_void_p]
     logger.debug("loaded compiled stepper %s", library)
-    return Stepper(function, name, run)
+    return Stepper(function, name, run, lines)
 
 
 def compile_external(

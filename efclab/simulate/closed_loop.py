@@ -46,6 +46,7 @@ import scipy.linalg
 from efclab.backend import CASADI, rk4_steps
 from efclab.codegen import (
     CompilerSettings,
+    DelayLine,
     ImplausibleStateError,
     Stepper,
     cached_functions,
@@ -201,7 +202,14 @@ class ClosedLoop:
         vehicle = self.vehicle
         names: list[str] = list(vehicle.coordinate_names)
         names += [derived_name(name, 1) for name in vehicle.coordinate_names]
-        slices: dict[str, list[_Slice]] = {"damper": [], "strategy": [], "sensing": [], "buffer": [], "previous": []}
+        slices: dict[str, list[_Slice]] = {
+            "damper": [],
+            "strategy": [],
+            "sensing": [],
+            "buffer": [],
+            "previous": [],
+            "line": [],
+        }
 
         def add(kind: str, labels: list[str]) -> None:
             start = len(names)
@@ -219,6 +227,8 @@ class ClosedLoop:
             add("buffer", [f"damper_{j + 1}_command_buffer_{i}" for i in range(steps)])
         for j, damper in enumerate(self.dampers):
             add("previous", [f"damper_{j + 1}_applied_{damper.command_name}"])
+        for j, chain in enumerate(self.sensing):  # last: the step does not give them, the loop does (delay_lines)
+            add("line", [f"sensing_{j + 1}_line_{i}" for i in range(int(getattr(chain, "line_size", 0)))])
         self.state_names = tuple(names)
         self.slices = slices
         self.continuous_size = 2 * vehicle.size + sum(d.state_size for d in self.dampers)
@@ -413,7 +423,8 @@ class ClosedLoop:
 
         ``p`` are the strategy parameters (:meth:`parameter_vector`), ``v`` the vehicle's matrix entries
         (:meth:`vehicle_values`), ``q`` every expression of the step that depends on nothing else. With the
-        exponential integrator the step is ``(z, u, q, f) -> (z_next, y, r)`` (see :meth:`stepper`).
+        exponential integrator the step is ``(z, u, q, f) -> (z_next, y, r)`` (see :meth:`stepper`). With delay lines
+        (:meth:`delay_lines`) z_next omits their registers, the end of z: the compiled loop moves them.
         """
         if self._step_functions is None:
             self._step_functions = cached_functions(self._structure_fingerprint(), self._built_step_functions)
@@ -483,12 +494,24 @@ class ClosedLoop:
         """
         if self._stepper is None:
             step = self.step_functions()[0]
+            lines = self.delay_lines()
             if self.settings.integrator == "exponential":
                 linear_size, track_inputs = 2 * self.vehicle.size, 2 * len(self.vehicle.track_input_names)
                 self._stepper = compile_linear_stepper(step, linear_size, track_inputs, self.settings.compiler)
             else:
-                self._stepper = compile_stepper(step, self.settings.compiler)
+                self._stepper = compile_stepper(step, self.settings.compiler, lines)
         return self._stepper
+
+    def delay_lines(self) -> tuple[DelayLine, ...]:
+        """The delay lines of the sensing chains that have one (their taps picked by the compiled loop)."""
+        lines = []
+        for chain, piece, registers in zip(self.sensing, self.slices["sensing"], self.slices["line"], strict=True):
+            line = chain.delay_line(piece.start, registers.start) if hasattr(chain, "delay_line") else None
+            if line is not None:
+                lines.append(line)
+        if lines and self.settings.integrator == "exponential":
+            raise InputError("a variable delay line runs in the RK4 loop only (integrator = 'rk4')")
+        return tuple(lines)
 
     def _step_expressions(self):
         """One control step: the symbols (z, u, p, v) and the expressions (z_next, y)."""
@@ -628,8 +651,9 @@ class ClosedLoop:
             *next_pieces["buffer"],
             *next_pieces["previous"],
         )
-        if z_next.numel() != self.state_size:
-            raise ValueError(f"closed-loop state size changed over a step: {z_next.numel()} != {self.state_size}")
+        stepped = self.state_size - sum(piece.size for piece in self.slices["line"])  # the loop moves the lines
+        if z_next.numel() != stepped:
+            raise ValueError(f"closed-loop state size changed over a step: {z_next.numel()} != {stepped}")
         # Dense outputs: a structurally zero row would change the layout of the results.
         return {**symbols, "z_next": casadi.densify(z_next), "y": casadi.densify(casadi.vertcat(*outputs))}
 
