@@ -317,7 +317,6 @@ _CHECK_LAST_ROW = """
 # of memory.
 _STEPPER_LOOP = """
 #include <stdlib.h>
-#include <string.h>
 CASADI_SYMBOL_EXPORT int PLACEHOLDER_runRUN_ARGUMENTS {
   const casadi_real* arg[ARGUMENTS];
   casadi_real* res[RESULTS];
@@ -360,7 +359,8 @@ def _delay_lines_code(lines: tuple[DelayLine, ...]) -> str:
       casadi_real* x_next = res[0];
       int a, s;
       long tap;{body}
-    }}"""
+    }}
+"""
 
 
 class ImplausibleStateError(ArithmeticError):
@@ -537,7 +537,9 @@ def compile_stepper(
         "INPUT_SIZE": function.numel_in(1),
         "OUTPUT_SIZE": function.numel_out(1),
     }
-    loop = _loop_code(_STEPPER_LOOP.replace("DELAY_LINES", _delay_lines_code(lines)))
+    # without lines the loop's code is what it was before they existed (the libraries already cached stay valid)
+    loop = _STEPPER_LOOP.replace("DELAY_LINES\n", _delay_lines_code(lines))
+    loop = _loop_code("#include <string.h>" + loop if lines else loop)
     for key, value in sizes.items():
         loop = loop.replace(key, str(int(value)))
     return _loaded_stepper(function, cached_library(generated_code(function) + loop, settings), lines)
