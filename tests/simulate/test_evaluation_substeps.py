@@ -26,6 +26,29 @@ def test_damper_rate_scales_with_the_deflection_rate_as_its_jacobian_does():
     assert damper_choice.damper_rate_per_s(damper, DESIGN_VELOCITY_M_PER_S) == pytest.approx(damper.fastest_rate_per_s)
 
 
+def test_the_fastest_rate_of_a_damper_is_computed_once_per_process_even_for_copies(monkeypatch):
+    """Every task sent to a worker carries a fresh (unpickled) copy of the damper, whose cached rate is lost: the
+    rate is kept per process by the damper's value, so a copy costs no new Jacobian sweep (and gets the same rate)."""
+    import pickle
+
+    from efclab.models.damper import mr_damper
+
+    calls = []
+    sweep = mr_damper.largest_rate_on_sine
+    monkeypatch.setattr(mr_damper, "largest_rate_on_sine", lambda *a: calls.append(a) or sweep(*a))
+    monkeypatch.setattr(damper_choice, "_FASTEST_RATES", {})
+    damper = _damper()
+    copy = pickle.loads(pickle.dumps(damper))  # as a task sends it: its rate not computed yet
+    first = damper_choice.damper_rate_per_s(damper)
+    swept = len(calls)
+    assert swept == 2  # at 0 and 1 A
+    assert copy == damper and "fastest_rate_per_s" not in vars(copy)
+    assert damper_choice.damper_rate_per_s(copy) == first == damper.fastest_rate_per_s and len(calls) == swept
+    other = dataclasses.replace(damper, force_scale=2.0 * damper.force_scale)
+    damper_choice.damper_rate_per_s(other)
+    assert len(calls) == 2 * swept  # another damper: its own sweep
+
+
 def test_a_run_faster_than_its_substeps_allow_is_rerun_with_more(monkeypatch):
     """Substeps chosen for a 0.01 m/s deflection rate cannot serve a run that peaks near 0.1 m/s: the run is
     repeated with the substeps of its peak, and that result is the one a run with those substeps gives."""
