@@ -40,8 +40,9 @@ THREAD_VARIABLES = (
 def cap_threads(keep_set: bool = False) -> None:
     """Limit BLAS/OpenMP to one thread: the parallelism is across tasks, one per worker process.
 
-    Runs in the pool's initializer, before the worker imports NumPy (spawned workers start empty), and in the
-    command line's process before anything imports NumPy (``keep_set``: a variable the user set stays): there
+    Runs in the parent before it spawns a pool (the workers inherit it: a spawned worker imports the parent's main
+    module, and with it NumPy, before the pool's initializer runs), in the initializer, and in the command line's
+    process before anything imports NumPy (``keep_set``: a variable the user set stays): there
     BLAS threads only contend with the workers, and they slow the small products of the indices (a 20001 x 42
     by 42 x 4 product: 24 ms on two threads, 4 ms on one, measured on the 2-core machine).
     """
@@ -143,6 +144,9 @@ def process_pool(workers: int) -> ProcessPoolExecutor:
     """
     if workers < 1:
         raise InputError(f"--workers must be at least 1, got {workers}")
+    # inherited by the workers from their start: a script that imported NumPy before making the pool had two
+    # OpenBLAS threads in each worker (the tuning's indices 22 % of its time instead of 8 %)
+    cap_threads(keep_set=True)
     return ProcessPoolExecutor(
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),

@@ -16,6 +16,18 @@ def test_pool_workers_run_with_one_blas_thread():
     assert values == {"1"}
 
 
+def test_pool_workers_start_with_one_blas_thread_whatever_the_parent_imported(monkeypatch):
+    """A spawned worker imports its parent's main module, NumPy with it, before the pool's initializer runs: the
+    cap must be in the environment the worker starts with (/proc/PID/environ: the environment at its start)."""
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+        monkeypatch.delenv(name, raising=False)
+    with process_pool(1) as pool:
+        pid = pool.submit(os.getpid).result()
+        with open(f"/proc/{pid}/environ") as environ:
+            start = dict(entry.split("=", 1) for entry in environ.read().split("\0") if "=" in entry)
+    assert start.get("OPENBLAS_NUM_THREADS") == "1" and start.get("OMP_NUM_THREADS") == "1"
+
+
 def test_the_dask_path_gives_exactly_the_local_result():
     distributed = pytest.importorskip("distributed")
     objective = SyntheticObjective(profiles=("lm", "worn"), fail_above_c_sky_Ns_per_m=2.5e5)
