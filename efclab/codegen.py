@@ -124,9 +124,9 @@ class CompilerSettings:
     command : the C compiler
     flags : optimisation flags; ``-march=native`` is safe because the cache belongs to this machine
     large_code_bytes, large_code_flags : code longer than this is compiled with these flags instead. gcc's time
-        at -O3 grows faster than the code: the delay study's closed loop (918 states, mostly the delay line's
-        shift register; 382 kB of C) takes 24 s of CPU at -O3 and 5 s at -O1, the evaluation loops (85 kB)
-        3 s at -O3, where -O3 runs them 5-10 % faster than -O1
+        at -O3 grows faster than the code: the delay study's closed loop with its line in the symbolic step (918
+        states, 382 kB of C) took 24 s of CPU at -O3 and 5 s at -O1, the evaluation loops (85 kB) 3 s at -O3,
+        where -O3 runs them 5-10 % faster than -O1 (the line is now the loop's, :class:`DelayLine`: 186 kB)
     """
 
     enabled: bool = True
