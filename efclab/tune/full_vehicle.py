@@ -33,6 +33,12 @@ from efclab.tune.objective import (
 )
 from efclab.tune.space import ParameterPoint
 
+# The objective's integrator: it simulates EFC and soft only, continuous laws, for which the exponential loop is the
+# RK4 loop's within 7.8e-7 in L_tos over the paper's 165-point grid (W 1.5e-7, J 1.0e-5, D 4.3e-7; all 165 points
+# ranked the same; seed 20240601, the shipped damper) and 1.4x faster. compare and the tables stay on RK4: the
+# on-off laws' indices move by up to 2.7e-3 with it (docs/evaluation.md).
+TUNING_INTEGRATOR = "exponential"
+
 _DAMPERS: dict[str | None, Any] = {}
 _SOFT: dict[tuple, RideIndices] = {}
 _LOCK = threading.Lock()  # a Dask worker may run several evaluations in threads of one process
@@ -85,7 +91,8 @@ class FullVehicleObjective:
     seed : irregularity seed of every condition (the same track for EFC and soft)
     duration_s : evaluated time of each simulation, s (after the evaluation's lead-in)
     damper_file : damper file (.json MR, .toml ideal), or None for the evaluation's default damper
-    settings : :class:`efclab.simulate.evaluation_settings.EvaluationSettings` (None: its defaults)
+    settings : :class:`efclab.simulate.evaluation_settings.EvaluationSettings` (None: its defaults with
+        :data:`TUNING_INTEGRATOR`)
     soft_reference : (profile, speed, soft indices) per condition, filled by :meth:`prepare`
     """
 
@@ -98,6 +105,10 @@ class FullVehicleObjective:
     soft_reference: tuple[tuple[str, float, RideIndices], ...] = ()
 
     def __post_init__(self) -> None:
+        if self.settings is None:
+            from efclab.simulate.evaluation_settings import EvaluationSettings
+
+            object.__setattr__(self, "settings", EvaluationSettings(integrator=TUNING_INTEGRATOR))
         object.__setattr__(self, "profiles", tuple(self.profiles))
         object.__setattr__(self, "speeds_km_per_h", tuple(float(speed) for speed in self.speeds_km_per_h))
         if not self.profiles or len(set(self.profiles)) != len(self.profiles):
@@ -169,10 +180,8 @@ class FullVehicleObjective:
         return dataclasses.replace(self, seed=seed, soft_reference=())
 
     def evaluation_settings(self) -> Any:
-        from efclab.simulate.evaluation_settings import EvaluationSettings
 
-        settings = self.settings if self.settings is not None else EvaluationSettings()
-        return dataclasses.replace(settings, duration_s=self.duration_s)
+        return dataclasses.replace(self.settings, duration_s=self.duration_s)
 
     @property
     def sensing_settings(self) -> Any:

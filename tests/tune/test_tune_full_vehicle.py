@@ -4,6 +4,7 @@ The default run uses one condition and a short window (the compiled closed loops
 real-objective claims of the issue (optimiser vs. the paper's grid) are behind the slow marker.
 """
 
+import dataclasses
 import pickle
 
 import pytest
@@ -11,7 +12,7 @@ import pytest
 from efclab.errors import InputError
 from efclab.parallel import SerialExecutor, process_pool
 from efclab.simulate.full_vehicle_runs import evaluate_indices
-from efclab.tune.full_vehicle import FullVehicleObjective, full_vehicle_objective
+from efclab.tune.full_vehicle import TUNING_INTEGRATOR, FullVehicleObjective, full_vehicle_objective
 from efclab.tune.grid import GridSettings, run_grid
 from efclab.tune.optimise import OptimiserSettings, optimise
 from efclab.tune.space import ParameterPoint
@@ -27,8 +28,11 @@ def one_condition():
 
 def test_l_tos_is_eq_39_of_the_simulated_indices(one_condition):
     result = one_condition(POINT)
-    efc = evaluate_indices("worn", 80.0, "efc", {"c_sky": 1.1e5, "alpha": 0.2, "beta": 20.0}, seed=3, duration_s=5.0)
-    soft = evaluate_indices("worn", 80.0, "soft", seed=3, duration_s=5.0)
+    settings = one_condition.settings
+    assert settings.integrator == TUNING_INTEGRATOR == "exponential"
+    parameters = {"c_sky": 1.1e5, "alpha": 0.2, "beta": 20.0}
+    efc = evaluate_indices("worn", 80.0, "efc", parameters, seed=3, duration_s=5.0, settings=settings)
+    soft = evaluate_indices("worn", 80.0, "soft", seed=3, duration_s=5.0, settings=settings)
     W = efc.sperling / soft.sperling
     J = efc.jerk_rms_m_per_s3 / soft.jerk_rms_m_per_s3
     D = efc.deflection_rms_mm / soft.deflection_rms_mm
@@ -38,6 +42,18 @@ def test_l_tos_is_eq_39_of_the_simulated_indices(one_condition):
     assert result.L_tos == pytest.approx(W + 0.1 * J + 0.1 * D, rel=1e-12)
     condition = result.profile("worn").conditions[0]
     assert condition.seed == 3 and condition.soft.rms_deflection_m == pytest.approx(soft.deflection_rms_mm * 1e-3)
+
+
+def test_the_objective_s_integrator_gives_the_rk4_loop_s_l_tos(one_condition):
+    """The objective runs EFC and soft on the exponential loop (TUNING_INTEGRATOR): within 5e-5 of the RK4 loop's
+    L_tos and its three ratios (over the paper's grid: L 7.8e-7, J 1.0e-5 at worst; module comment)."""
+    from efclab.simulate.evaluation_settings import EvaluationSettings
+
+    rk4 = dataclasses.replace(one_condition, settings=EvaluationSettings(integrator="rk4"), soft_reference=())
+    exact, fast = rk4(POINT), one_condition(POINT)
+    for name in ("L_tos", "W_tos", "J_tos", "D_tos"):
+        assert getattr(fast, name) == pytest.approx(getattr(exact, name), rel=5e-5), name
+    assert fast.L_tos != exact.L_tos  # two integrators, not one
 
 
 def test_soft_reference_is_computed_once_and_travels_with_the_objective(one_condition):
