@@ -3,7 +3,8 @@ any executor (serial, or processes from :mod:`efclab.parallel`), results read in
 recorded, the best start scored and its standard errors computed.
 
 Same tests, settings and seed give the same law, whatever the executor and the machine's load (starts stop on
-IPOPT's iteration limit and tolerances, never on time; the wall time is reported, not recorded in the law).
+IPOPT's iteration limit and tolerances, or are abandoned on a number of the problem, never on time; the wall time
+is reported, not recorded in the law).
 """
 
 from __future__ import annotations

@@ -12,7 +12,8 @@ IPOPT).
 - objective: sum over tests of ||F_model - F_measured||^2 / ||F_measured - mean||^2 after the warm-up, so that
   every test weighs the same in fit-% terms; Gauss–Newton Hessian 2 JᵀJ, gradient 2 Jᵀr and the constraints'
   Jacobian from one evaluation of compiled forward-sensitivity chains per iterate; a start stops on IPOPT's
-  iteration limit or tolerances only (never on wall time: the result must not depend on the machine's load).
+  iteration limit or tolerances, or is abandoned when still above the data-based start point's objective after
+  ``abandon_after_iterations`` (never on wall time: the result must not depend on the machine's load).
 """
 
 from __future__ import annotations
