@@ -159,3 +159,45 @@ def test_output_checks_refuse_folders_files_in_the_way_and_foreign_extensions(tm
         check_plot_file(tmp_path / "figure.xyz")
     assert check_plot_file(tmp_path / "new" / "figure.png") == tmp_path / "new" / "figure.png"
     assert sorted(path.name for path in tmp_path.iterdir()) == ["file", "folder"]  # the checks wrote nothing
+
+
+@PROPERTY
+@given(
+    cells=st.lists(
+        st.one_of(
+            st.floats(allow_nan=True, allow_infinity=True).map(repr),
+            st.sampled_from(["", " ", "nan", "NaN", " 1e3 ", "1_000", "+.5", "-0", "0x10", "1;5", "inf", "abc"]),
+        ),
+        min_size=1,
+        max_size=30,
+    ),
+    optional=st.booleans(),
+)
+def test_a_results_column_reads_as_its_cells_read_one_by_one(tmp_path, cells, optional):
+    """The results reader's one-pass reading of a numeric column gives parse_number's number for every cell, or the
+    error that reading the cells one by one names first (row and column)."""
+    import math
+
+    from efclab.fileio import parse_number
+
+    path = tmp_path / "results.csv"
+    path.write_text("label,value\n" + "".join(f"r{index},{cell}\n" for index, cell in enumerate(cells)))
+    expected, first_error = [], None
+    for index, cell in enumerate(cells):
+        try:
+            if not optional and cell.strip().lower() in ("", "nan"):
+                raise InputError(f"{path}: row {index + 2}, column 'value': empty or NaN")
+            expected.append(parse_number(cell, path, index + 2, "'value'", allow_empty=optional))
+        except InputError as error:
+            first_error = str(error)
+            break
+    keyword = {"optional_numeric": ["value"]} if optional else {"numeric": ["value"]}
+    if first_error is not None:
+        with pytest.raises(InputError) as caught:
+            read_results_csv(path, ["label", "value"], **keyword)
+        assert str(caught.value) == first_error
+    else:
+        values = read_results_csv(path, ["label", "value"], **keyword)["value"].tolist()
+        assert len(values) == len(expected)
+        for value, reference in zip(values, expected, strict=True):
+            assert (math.isnan(value) and math.isnan(reference)) or value == reference

@@ -131,13 +131,34 @@ def read_csv(
     for column, allow_empty in [(name, False) for name in numeric] + [(name, True) for name in optional_numeric]:
         if column not in frame.columns:
             continue
-        values = []
-        for index, raw in enumerate(frame[column]):
-            if not allow_empty and str(raw).strip().lower() in ("", "nan"):
-                raise InputError(f"{path}: row {index + 2}, column '{column}': empty or NaN")
-            values.append(parse_number(raw, path, index + 2, f"'{column}'", allow_empty=allow_empty))
+        values = _finite_column(frame[column], allow_empty)
+        if values is None:  # a bad cell: the cell by cell reading names it
+            values = []
+            for index, raw in enumerate(frame[column]):
+                if not allow_empty and str(raw).strip().lower() in ("", "nan"):
+                    raise InputError(f"{path}: row {index + 2}, column '{column}': empty or NaN")
+                values.append(parse_number(raw, path, index + 2, f"'{column}'", allow_empty=allow_empty))
         frame[column] = values
     return frame
+
+
+def _finite_column(cells, allow_empty: bool):
+    """The column's numbers (NaN for empty or "nan" cells if ``allow_empty``) when every other cell is a finite
+    number, else None. One pass in C: the same float() per stripped cell as parse_number (a report's 64 000-row
+    time histories took 0.26 s cell by cell, 0.07 s so)."""
+    import numpy as np
+
+    stripped = cells.astype(str).str.strip()
+    empty = stripped.str.lower().isin(("", "nan")).to_numpy()
+    if empty.any() and not allow_empty:
+        return None
+    try:
+        values = np.asarray(stripped.where(~empty, "nan").to_numpy(dtype=object), dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if not np.isfinite(values[~empty]).all():
+        return None
+    return values
 
 
 def check_range(path: Path, frame, column: str, lower: float | None = None, upper: float | None = None) -> None:
