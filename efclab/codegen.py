@@ -517,10 +517,11 @@ def compile_stepper(
     if function.numel_out(0) != stepped:
         raise ValueError("compile_stepper: x_next must have the size of x (less the delay lines' registers)")
     for line in lines:
-        if not (0 <= min(line.tap, line.started, line.picked) and max(line.tap, line.started) < stepped):
+        if not (
+            0 <= min(line.tap, line.started, line.picked)
+            and max(line.tap, line.started, line.picked + line.signals - 1) < stepped
+        ):
             raise ValueError("compile_stepper: a delay line's tap, flag or picked samples outside the stepped state")
-        if line.picked + line.signals > stepped:
-            raise ValueError("compile_stepper: a delay line's picked samples outside the stepped state")
     end = stepped
     for registers, size in sorted((line.registers, line.size) for line in lines):
         if registers != end:

@@ -84,11 +84,6 @@ def load_damper(path: str | Path | None) -> DamperModel:
     raise InputError(f"{path}: unknown damper file type '{path.suffix}' (.toml: ideal damper, .json: MR damper)")
 
 
-# The MR damper's fastest rate by damper, per process: its cached_property does not survive pickling, and every task
-# sent to a worker carries a fresh copy of the damper (the rate took 27 % of a full compare's CPU, once per task).
-_FASTEST_RATES: dict[Any, float] = {}
-
-
 def damper_rate_per_s(damper: DamperModel, deflection_rate_m_per_s: float | None = None) -> float:
     """The fastest rate of a damper's own dynamics, 1/s (0 if it does not say).
 
@@ -103,10 +98,7 @@ def damper_rate_per_s(damper: DamperModel, deflection_rate_m_per_s: float | None
 
     if isinstance(damper, IdealDamper):
         return damper.series_stiffness_N_per_m / damper.minimum_damping_Ns_per_m
-    key = damper_key(damper)
-    if key not in _FASTEST_RATES:
-        _FASTEST_RATES[key] = float(getattr(damper, "fastest_rate_per_s", 0.0) or 0.0)
-    fastest = _FASTEST_RATES[key]
+    fastest = float(getattr(damper, "fastest_rate_per_s", 0.0) or 0.0)
     if deflection_rate_m_per_s is None or not hasattr(damper, "lag"):
         return fastest
     from efclab.models.damper.mr_damper import DESIGN_VELOCITY_M_PER_S

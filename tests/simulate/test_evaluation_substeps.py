@@ -36,7 +36,7 @@ def test_the_fastest_rate_of_a_damper_is_computed_once_per_process_even_for_copi
     calls = []
     sweep = mr_damper.largest_rate_on_sine
     monkeypatch.setattr(mr_damper, "largest_rate_on_sine", lambda *a: calls.append(a) or sweep(*a))
-    monkeypatch.setattr(damper_choice, "_FASTEST_RATES", {})
+    mr_damper._fastest_rate.cache_clear()
     damper = _damper()
     copy = pickle.loads(pickle.dumps(damper))  # as a task sends it: its rate not computed yet
     first = damper_choice.damper_rate_per_s(damper)

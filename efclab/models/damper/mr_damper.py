@@ -562,17 +562,19 @@ class MRDamperModel(DamperModel):
         """The same damper with force_scale = 1: the lab damper's own force, for validation against rig tests."""
         return dataclasses.replace(self, force_scale=1.0)
 
-    @functools.cached_property
+    @property
     def fastest_rate_per_s(self) -> float:
         """Largest |eigenvalue| of the damper's dynamics met on a sine of 0.3 m/s velocity amplitude, 1/s.
 
         The simulators choose their RK4 substep from it (stable for |lambda| h < 2.78). It is the z equation
-        (about 2|u|/z_y) at the highest current, or the lag's 1/T_p, whichever is faster.
+        (about 2|u|/z_y) at the highest current, or the lag's 1/T_p, whichever is faster. Kept per process by the
+        damper's value, not on the object: every task sent to a worker unpickles a fresh copy of the damper, and
+        the sweep (0.2 s) took 27 % of a full compare's CPU when each copy made it again.
         """
-        rates = [1.0 / t for t in self.lag.pole_time_constants_s]
-        for current in (0.0, MAXIMUM_CURRENT_A):
-            rates.append(largest_rate_on_sine(self, current, DESIGN_VELOCITY_M_PER_S))
-        return float(max(rates))
+        try:
+            return _fastest_rate(self)
+        except TypeError:  # a model with an unhashable field: computed, not kept
+            return _fastest_rate.__wrapped__(self)
 
     def equivalent_damping_Ns_per_m(self, current_A: float, amplitude_m: float, frequency_Hz: float) -> float:
         """Energy dissipated per cycle of a sine / (pi omega X^2), N*s/m, at vehicle scale (x force_scale)."""
@@ -707,6 +709,15 @@ def equivalent_damping_Ns_per_m(
         raise InputError(f"equivalent damping: current {current_A:g} A outside 0–1 A")
     omega = 2.0 * math.pi * frequency_Hz
     return energy_per_cycle_J(model, current_A, amplitude_m, frequency_Hz) / (math.pi * omega * amplitude_m**2)
+
+
+@functools.lru_cache(maxsize=16)
+def _fastest_rate(model: MRDamperModel) -> float:
+    """:attr:`MRDamperModel.fastest_rate_per_s`, once per process and damper value."""
+    rates = [1.0 / t for t in model.lag.pole_time_constants_s]
+    for current in (0.0, MAXIMUM_CURRENT_A):
+        rates.append(largest_rate_on_sine(model, current, DESIGN_VELOCITY_M_PER_S))
+    return float(max(rates))
 
 
 def largest_rate_on_sine(model: MRDamperModel, current_A: float, velocity_amplitude_m_per_s: float) -> float:
