@@ -123,23 +123,25 @@ class CompilerSettings:
     enabled : compile to native code; False runs CasADi's virtual machine
     command : the C compiler
     flags : optimisation flags; ``-march=native`` is safe because the cache belongs to this machine. Without
-        gcc's global CSE and partial-redundancy elimination (``-fno-gcse -fno-tree-pre``): CasADi's code is one
-        long basic block, already CSE'd, where these passes cost compile time and lengthen live ranges. Measured
-        on this 2-core machine, paired runs against plain -O3: the exponential EFC loop compiles in 1.40 s
-        instead of 1.91 and runs 4.5-8.5 % faster; the RK4 EFC loop (4 substeps) 4.55 s instead of 5.19, 4 %
-        faster (the numbers move in the last bits: gcc fuses other products into FMAs, 1e-13 of the outputs)
+        gcc's global CSE, partial-redundancy elimination and CSE after register allocation (``-fno-gcse
+        -fno-tree-pre -fno-gcse-after-reload``): CasADi's code is one long basic block, already CSE'd, where these
+        passes cost compile time and lengthen live ranges (register allocation is most of gcc's time on it).
+        Measured on this 2-core machine, paired runs against plain -O3 (benchmarks/bench_compiler_flags.py): the
+        exponential EFC loop runs 4.5-8.5 % faster, the RK4 EFC loop 3-4 %; gcc takes 0.75 x plain -O3's time on the
+        RK4 EFC loop's 286 kB of C (the numbers move in the last bits: gcc fuses other products into FMAs, 1e-13
+        of the outputs)
     large_code_bytes, large_code_flags : code longer than this is compiled with these flags instead. gcc's time
         at -O3 grows faster than the code: the delay study's closed loop with its line in the symbolic step (918
         states, 382 kB of C) took 24 s of CPU at -O3 and 5 s at -O1 (the line is now the loop's,
         :class:`DelayLine`: 186 kB). The speed-varying loops (ramp, delay study: 220-245 kB): -O2 without the
-        two passes compiles in 2.9 s (-O1 2.6 s, -O3 4.9 s) and runs within 6 % of -O3 (-O1: 27 % slower)
+        passes compiles in 2.9 s (-O1 2.6 s, -O3 4.9 s) and runs within 6 % of -O3 (-O1: 27 % slower)
     """
 
     enabled: bool = True
     command: str = "gcc"
-    flags: tuple[str, ...] = ("-O3", "-fno-gcse", "-fno-tree-pre", "-march=native")
+    flags: tuple[str, ...] = ("-O3", "-fno-gcse", "-fno-tree-pre", "-fno-gcse-after-reload", "-march=native")
     large_code_bytes: int = 200_000
-    large_code_flags: tuple[str, ...] = ("-O2", "-fno-gcse", "-fno-tree-pre", "-march=native")
+    large_code_flags: tuple[str, ...] = ("-O2", "-fno-gcse", "-fno-tree-pre", "-fno-gcse-after-reload", "-march=native")
 
     def flags_for(self, code: str) -> tuple[str, ...]:
         """The flags this code is compiled with."""
