@@ -180,7 +180,6 @@ class FullVehicleObjective:
         return dataclasses.replace(self, seed=seed, soft_reference=())
 
     def evaluation_settings(self) -> Any:
-
         return dataclasses.replace(self.settings, duration_s=self.duration_s)
 
     @property

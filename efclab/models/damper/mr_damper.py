@@ -572,9 +572,10 @@ class MRDamperModel(DamperModel):
         the sweep (0.2 s) took 27 % of a full compare's CPU when each copy made it again.
         """
         try:
-            return _fastest_rate(self)
+            hash(self)
         except TypeError:  # a model with an unhashable field: computed, not kept
             return _fastest_rate.__wrapped__(self)
+        return _fastest_rate(self)
 
     def equivalent_damping_Ns_per_m(self, current_A: float, amplitude_m: float, frequency_Hz: float) -> float:
         """Energy dissipated per cycle of a sine / (pi omega X^2), N*s/m, at vehicle scale (x force_scale)."""
