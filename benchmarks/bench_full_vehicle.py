@@ -6,6 +6,9 @@ Prints, measured in this one run on one core (CPU time of the process beside wal
   substeps of the evaluation's rule) and with the exponential integrator (the vehicle exact over the step, the MR
   damper's Bouc-Wen states by RK4 substeps, its current lag exact; efclab.simulate.exponential), their ratio, and
   the target (>= 1000x real time per core);
+- the batched rate per point: 4 EFC runs (c_sky 60-140 kN s/m) in one call of the exponential loop's SIMD lanes
+  (efclab.codegen.lanes), timed in the same rounds, per point, against the single run; and how far the lanes'
+  outputs are from the 4 runs one by one;
 - the RK4 loop against the plain NumPy reference of the same closed loop (2 s of it, scaled: the same model);
 - accuracy: every index (Sperling, jerk, deflection, track shift force) of the four paper conditions x seven
   strategies with each integrator against a 12-substep RK4 reference, the largest relative difference per index
@@ -52,6 +55,7 @@ def group_of(strategy: str) -> str:
 
 
 INTEGRATORS = ("rk4", "exponential")
+LANE_POINTS_C_SKY_NS_PER_M = (6.0e4, 8.0e4, 1.1e5, 1.4e5)
 
 
 def speed(damper, simulated_s: float, repeats: int, reference_s: float, strategy: str = "efc") -> None:
@@ -72,6 +76,11 @@ def speed(damper, simulated_s: float, repeats: int, reference_s: float, strategy
     cpu = dict(wall)
     results = {}
     ratios = []
+    lanes_compiled, lanes_track, _ = loops["exponential"]
+    lane_points = [{"c_sky_Ns_per_m": value} for value in LANE_POINTS_C_SKY_NS_PER_M] if strategy == "efc" else None
+    lane_count = len(LANE_POINTS_C_SKY_NS_PER_M)
+    lanes_cpu = math.inf
+    lanes_compiled.loop.lane_stepper()  # compiled (or loaded) before the rounds
     # Interleaved, so that a change of the machine's load between them does not favour either; the ratio of
     # each round's pair of CPU times is the figure least moved by other jobs.
     for _ in range(max(1, repeats)):
@@ -83,6 +92,11 @@ def speed(damper, simulated_s: float, repeats: int, reference_s: float, strategy
             wall[integrator] = min(wall[integrator], time.perf_counter() - started)
             cpu[integrator] = min(cpu[integrator], spent[integrator])
         ratios.append(spent["rk4"] / spent["exponential"])
+        cpu_started = time.process_time()
+        lane_results = lanes_compiled.simulator.simulate_lanes(
+            [lanes_track] * lane_count, parameters=lane_points, keep_states=True
+        )
+        lanes_cpu = min(lanes_cpu, time.process_time() - cpu_started)
     rates = {}
     for integrator, (compiled, _, build_s) in loops.items():
         rates[integrator] = (
@@ -109,6 +123,23 @@ def speed(damper, simulated_s: float, repeats: int, reference_s: float, strategy
         f"{quartiles[0]:.2f}-{quartiles[2]:.2f}); "
         f"{best:.0f}x real time per core (target >= {REAL_TIME_TARGET:g}x: "
         f"{'met' if best >= REAL_TIME_TARGET else 'NOT met'})"
+    )
+    lane_difference = 0.0
+    for lane, outcome in enumerate(lane_results):
+        single = lanes_compiled.simulator.simulate(
+            lanes_track, parameters=None if lane_points is None else lane_points[lane]
+        )
+        for name in lanes_compiled.loop.output_names:
+            peak = max(float(np.max(np.abs(single[name]))), 1e-300)
+            lane_difference = max(lane_difference, float(np.max(np.abs(outcome[name] - single[name]))) / peak)
+    per_point = lane_count * simulated_s / lanes_cpu
+    stepper = lanes_compiled.loop.lane_stepper()
+    print(
+        f"  batched, exponential: {lane_count} points in one call "
+        f"({'SIMD lanes' if stepper.compiled else 'NO lanes library: one by one'}), {lanes_cpu * 1e3:.1f} ms CPU "
+        f"(best of {max(1, repeats)}): {per_point:.0f}x real time per point per core, "
+        f"{per_point / best:.2f}x the single run's rate; largest difference to the {lane_count} runs one by one "
+        f"{lane_difference:.1e} of an output's peak"
     )
     compiled, track, result = results["rk4"]
     steps = track.shape[0] - 1

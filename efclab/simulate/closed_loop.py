@@ -55,6 +55,7 @@ from efclab.codegen import (
     fingerprint,
     first_implausible_row,
 )
+from efclab.codegen.lanes import LANES, LaneStepper, compile_lane_stepper
 from efclab.control.base import Strategy
 from efclab.errors import InputError, SimulationDivergedError
 from efclab.models.damper.base import DamperModel, Demand, Measurement
@@ -194,6 +195,7 @@ class ClosedLoop:
         self._build_layout()
         self._step_functions: tuple[casadi.Function, casadi.Function] | None = None
         self._stepper: Stepper | None = None
+        self._lane_stepper: LaneStepper | None = None
         self._discretisation: VehicleDiscretisation | None = None
         self._vehicle_values: np.ndarray | None = None
 
@@ -395,6 +397,7 @@ class ClosedLoop:
         if self._same_structure(loop):
             loop._step_functions = self._step_functions
             loop._stepper = self._stepper
+            loop._lane_stepper = self._lane_stepper
         return loop
 
     def _same_structure(self, other: ClosedLoop) -> bool:
@@ -501,6 +504,21 @@ class ClosedLoop:
             else:
                 self._stepper = compile_stepper(step, self.settings.compiler, lines)
         return self._stepper
+
+    def lane_stepper(self) -> LaneStepper:
+        """The compiled loop for up to LANES runs at once (parameter points, seeds), one per SIMD lane
+        (:func:`efclab.codegen.lanes.compile_lane_stepper`); the RK4 loop's runs go one by one."""
+        if self._lane_stepper is None:
+            single = self.stepper()
+            if self.settings.integrator == "exponential":
+                step = self.step_functions()[0]
+                linear_size, track_inputs = 2 * self.vehicle.size, 2 * len(self.vehicle.track_input_names)
+                self._lane_stepper = compile_lane_stepper(
+                    step, single, linear_size, track_inputs, self.settings.compiler
+                )
+            else:
+                self._lane_stepper = LaneStepper(single, single.constant_size, "single", None)
+        return self._lane_stepper
 
     def delay_lines(self) -> tuple[DelayLine, ...]:
         """The delay lines of the sensing chains that have one (their taps picked by the compiled loop)."""
@@ -832,6 +850,92 @@ class CompiledSimulator:
         else:
             kept, final = np.empty((0, loop.state_size)), all_states[0].copy()
         return simulation_result(loop, kept, outputs, final, parameter_vector, "compiled")
+
+    def simulate_lanes(
+        self,
+        track_inputs: Sequence[np.ndarray],
+        noises: Sequence[np.ndarray | None] | None = None,
+        parameters: Sequence[Mapping[str, float] | Sequence[Mapping[str, float]] | None] | None = None,
+        keep_states: bool = False,
+    ) -> list[SimulationResult | SimulationDivergedError]:
+        """Several runs of equal length, LANES at a time in one compiled call (:meth:`ClosedLoop.lane_stepper`).
+
+        One track (and noise, parameters) per run, as :meth:`simulate` takes them. A run is the same run
+        whichever group or lane it is in (each lane does exactly its own arithmetic); a group of one goes through
+        the single loop (:meth:`simulate`), whose numbers are the lanes' to rounding (~1e-13 of an output's
+        peak). A run that diverges is returned as its :class:`SimulationDivergedError` (as :meth:`simulate`
+        would raise it), the others run on. The results' outputs are views of the group's arrays.
+        """
+        loop = self.loop
+        count = len(track_inputs)
+        noises = list(noises) if noises is not None else [None] * count
+        parameters = list(parameters) if parameters is not None else [None] * count
+        if len(noises) != count or len(parameters) != count:
+            raise InputError("give one noise array (or None) and one parameter set (or None) per run")
+        checked = [loop.checked_inputs(track, noise) for track, noise in zip(track_inputs, noises, strict=True)]
+        if any(track.shape[0] != checked[0][0].shape[0] for track, _ in checked):
+            raise InputError("simulate_lanes needs track inputs of equal length")
+        vectors = [loop.parameter_vector(values) for values in parameters]
+        results: list[SimulationResult | SimulationDivergedError] = []
+        for first in range(0, count, LANES):
+            group = range(first, min(first + LANES, count))
+            if len(group) == 1:
+                try:
+                    results.append(
+                        self.simulate(track_inputs[first], noises[first], parameters[first], keep_states=keep_states)
+                    )
+                except SimulationDivergedError as error:
+                    results.append(error)
+                continue
+            results.extend(self._lanes_group([checked[i] for i in group], [vectors[i] for i in group], keep_states))
+        return results
+
+    def _lanes_group(
+        self, inputs: list[tuple[np.ndarray, np.ndarray | None]], vectors: list[np.ndarray], keep_states: bool
+    ) -> list[SimulationResult | SimulationDivergedError]:
+        loop = self.loop
+        stepper = loop.lane_stepper()
+        lanes = len(vectors)
+        steps = inputs[0][0].shape[0] - 1
+        chunk = loop.settings.chunk_steps
+        constants = np.ascontiguousarray(np.stack([loop.constants(vector) for vector in vectors], axis=-1))
+        all_states = np.empty((steps + 1 if keep_states else min(chunk, steps) + 1, loop.state_size, lanes))
+        all_states[0] = loop.initial_state()[:, None]
+        outputs = np.empty((steps, len(loop.output_names), lanes))
+        buffer = np.empty((min(chunk, steps), loop.input_size, lanes))
+        bound = (2 * loop.vehicle.size, loop.settings.state_limit)
+        stopped = np.full(lanes, -1, dtype=np.int64)
+        diverged_after = np.full(lanes, -1, dtype=np.int64)  # control steps run when a lane became implausible
+        for first in range(0, steps, chunk):
+            stop = min(first + chunk, steps)
+            row = first if keep_states else 0
+            block = buffer[: stop - first]
+            for lane, (track, noise) in enumerate(inputs):
+                loop.input_block(track, noise, first, stop, block[:, :, lane])
+            start = np.ascontiguousarray(all_states[row])
+            states = all_states[row + 1 : row + 1 + stop - first]
+            chunk_outputs = outputs[first:stop]
+            if not (states.flags.c_contiguous and chunk_outputs.flags.c_contiguous):
+                raise AssertionError("the lanes' arrays must be contiguous")  # a defect, not an input
+            before = stopped.copy()
+            stopped = stepper.run(start, np.ascontiguousarray(block), constants, states, chunk_outputs, bound, stopped)
+            new = (before < 0) & (stopped >= 0)
+            diverged_after[new] = first + stopped[new] + 1
+            if np.all(stopped >= 0):
+                break
+            if not keep_states:
+                all_states[0] = states[-1]
+        results: list[SimulationResult | SimulationDivergedError] = []
+        for lane, vector in enumerate(vectors):
+            if diverged_after[lane] >= 0:
+                results.append(divergence_error(loop, int(diverged_after[lane])))
+                continue
+            if keep_states:
+                kept, final = all_states[:steps, :, lane], all_states[steps, :, lane].copy()
+            else:
+                kept, final = np.empty((0, loop.state_size)), all_states[0, :, lane].copy()
+            results.append(simulation_result(loop, kept, outputs[:, :, lane], final, vector, "compiled-lanes"))
+        return results
 
     def simulate_many(
         self,

@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from efclab.errors import InputError
+from efclab.errors import InputError, SimulationDivergedError
 from efclab.metrics.indices import change_against_reference_percent
 from efclab.models.damper.base import DamperModel
 from efclab.models.track import (
@@ -99,42 +99,44 @@ class EvaluationRun:
         return self.result.time_s[self.window] - self.settings.lead_in_s
 
 
-def _simulate_stably(compiled, profile, speed_km_per_h, strategy_name, damper, settings, track, noise, values):
-    """Run a compiled condition; rerun with more substeps if its peak deflection rate needed them.
+def _simulate_stably(compiled, profile, speed_km_per_h, strategy_name, damper, settings, track, noise, value_sets):
+    """Run a compiled condition once per parameter set (up to LANES at a time: :meth:`CompiledSimulator.
+    simulate_lanes`); rerun a run with more substeps if its peak deflection rate needed them.
 
     The substeps of ``compiled`` are stable up to :data:`SUBSTEP_DEFLECTION_RATE_M_PER_S`; a run that went
     faster (or diverged, which an unstable step would cause) is repeated with the substeps its peak needs (x1.25
     margin; a diverged run: those of the damper's design velocity, at least twice as many). A run that still
-    diverges raises.
+    diverges is returned as its SimulationDivergedError (one per parameter set, in order).
     """
-    from efclab.errors import SimulationDivergedError
-
-    substeps = compiled.loop.settings.substeps
-    try:
-        result = compiled.simulator.simulate(track, noise=noise, parameters=values)
-    except SimulationDivergedError:
-        if settings.substeps:
-            raise
-        result = None
+    count = len(value_sets)
+    outcomes = compiled.simulator.simulate_lanes([track] * count, [noise] * count, value_sets, keep_states=True)
     if settings.substeps:
-        return result
+        return outcomes
+    substeps = compiled.loop.settings.substeps
     dt = settings.control_step_s
-    if result is None:
-        needed = max(2 * substeps, stable_substeps(profile, speed_km_per_h, damper, dt, None, settings.integrator))
-        reason = "the run diverged"
-    else:
-        peak = peak_deflection_rate_m_per_s(result)
-        needed = stable_substeps(profile, speed_km_per_h, damper, dt, 1.25 * peak, settings.integrator)
-        if needed <= substeps:
-            return result
-        reason = f"its peak deflection rate {peak:.3f} m/s exceeds what {substeps} substeps keep stable"
-    logger.info(
-        "%s at %s %.0f km/h: %s; rerun with %d substeps", strategy_name, profile, speed_km_per_h, reason, needed
-    )
-    finer = compiled_condition(
-        profile, speed_km_per_h, strategy_name, damper, dataclasses.replace(settings, substeps=needed)
-    )
-    return finer.simulator.simulate(track, noise=noise, parameters=values)
+    checked = []
+    for outcome, values in zip(outcomes, value_sets, strict=True):
+        if isinstance(outcome, SimulationDivergedError):
+            needed = max(2 * substeps, stable_substeps(profile, speed_km_per_h, damper, dt, None, settings.integrator))
+            reason = "the run diverged"
+        else:
+            peak = peak_deflection_rate_m_per_s(outcome)
+            needed = stable_substeps(profile, speed_km_per_h, damper, dt, 1.25 * peak, settings.integrator)
+            if needed <= substeps:
+                checked.append(outcome)
+                continue
+            reason = f"its peak deflection rate {peak:.3f} m/s exceeds what {substeps} substeps keep stable"
+        logger.info(
+            "%s at %s %.0f km/h: %s; rerun with %d substeps", strategy_name, profile, speed_km_per_h, reason, needed
+        )
+        finer = compiled_condition(
+            profile, speed_km_per_h, strategy_name, damper, dataclasses.replace(settings, substeps=needed)
+        )
+        try:
+            checked.append(finer.simulator.simulate(track, noise=noise, parameters=values))
+        except SimulationDivergedError as error:
+            checked.append(error)
+    return checked
 
 
 def run_evaluation(
@@ -153,29 +155,63 @@ def run_evaluation(
     InputError : unknown profile or strategy, speed <= 0 or above the critical speed, bad parameters or damper
     SimulationDivergedError : the closed loop diverged (with the time it did)
     """
+    (run,) = run_evaluations(profile, speed_km_per_h, strategy_name, [parameters], seed, damper, settings)
+    if isinstance(run, Exception):
+        raise run
+    return run
+
+
+def run_evaluations(
+    profile: str,
+    speed_km_per_h: float,
+    strategy_name: str,
+    parameter_sets: Sequence[Mapping[str, float] | None],
+    seed: int = 0,
+    damper: DamperModel | str | Path | None = None,
+    settings: EvaluationSettings | None = None,
+) -> list[EvaluationRun | SimulationDivergedError]:
+    """:func:`run_evaluation` for several parameter sets of one strategy on the same track, in order; the runs
+    share the compiled loop's SIMD lanes (a group of 2-4 sets in one call). A run that diverged is returned as
+    its SimulationDivergedError; a bad input raises (InputError)."""
     settings = settings if settings is not None else EvaluationSettings()
     check_strategy(strategy_name)
     check_condition(profile, speed_km_per_h)
     if not isinstance(damper, DamperModel):
         damper = load_damper(damper)
-    values = canonical_parameters(parameters)
+    value_sets = [canonical_parameters(parameters) for parameters in parameter_sets]
     compiled = compiled_condition(profile, float(speed_km_per_h), strategy_name, damper, settings)
     track = condition_track(profile, float(speed_km_per_h), seed, settings)
     steps = track.time_s.size - 1
     noise = measurement_noise(compiled.loop, seed, steps, settings)
-    result = _simulate_stably(
-        compiled, profile, speed_km_per_h, strategy_name, damper, settings, track.values, noise, values or None
+    outcomes = _simulate_stably(
+        compiled,
+        profile,
+        speed_km_per_h,
+        strategy_name,
+        damper,
+        settings,
+        track.values,
+        noise,
+        [values or None for values in value_sets],
     )
-    numbers = indices_of_run(compiled.vehicle, result, track, settings)
-    indices = EvaluationIndices(
-        profile=profile,
-        speed_km_per_h=float(speed_km_per_h),
-        strategy=strategy_name,
-        seed=int(seed),
-        parameters=tuple(sorted(values.items())),
-        **numbers,
-    )
-    return EvaluationRun(indices=indices, result=result, track=track, vehicle=compiled.vehicle, settings=settings)
+    runs: list[EvaluationRun | SimulationDivergedError] = []
+    for result, values in zip(outcomes, value_sets, strict=True):
+        if isinstance(result, SimulationDivergedError):
+            runs.append(result)
+            continue
+        numbers = indices_of_run(compiled.vehicle, result, track, settings)
+        indices = EvaluationIndices(
+            profile=profile,
+            speed_km_per_h=float(speed_km_per_h),
+            strategy=strategy_name,
+            seed=int(seed),
+            parameters=tuple(sorted(values.items())),
+            **numbers,
+        )
+        runs.append(
+            EvaluationRun(indices=indices, result=result, track=track, vehicle=compiled.vehicle, settings=settings)
+        )
+    return runs
 
 
 def evaluate_indices(
@@ -202,13 +238,37 @@ def evaluate_indices(
     damper : a DamperModel, a damper file, or None for the default damper
     settings : everything else (``duration_s``, when given, overrides its duration)
     """
+    return run_evaluation(
+        profile, speed_km_per_h, strategy_name, parameters, seed, damper, _with_duration(settings, duration_s)
+    ).indices
+
+
+def evaluate_indices_many(
+    profile: str,
+    speed_km_per_h: float,
+    strategy_name: str,
+    parameter_sets: Sequence[Mapping[str, float] | None],
+    seed: int = 0,
+    duration_s: float | None = None,
+    damper: DamperModel | str | Path | None = None,
+    settings: EvaluationSettings | None = None,
+) -> list[EvaluationIndices | SimulationDivergedError]:
+    """:func:`evaluate_indices` for several parameter sets at once (:func:`run_evaluations`: the tuner's batches
+    share the SIMD lanes); a diverged run is its SimulationDivergedError, in order."""
+    runs = run_evaluations(
+        profile, speed_km_per_h, strategy_name, parameter_sets, seed, damper, _with_duration(settings, duration_s)
+    )
+    return [run if isinstance(run, SimulationDivergedError) else run.indices for run in runs]
+
+
+def _with_duration(settings: EvaluationSettings | None, duration_s: float | None) -> EvaluationSettings:
     settings = settings if settings is not None else EvaluationSettings()
     if duration_s is not None and duration_s != settings.duration_s:
         try:
             settings = dataclasses.replace(settings, duration_s=float(duration_s))
         except (TypeError, ValueError) as error:
             raise InputError(str(error)) from None
-    return run_evaluation(profile, speed_km_per_h, strategy_name, parameters, seed, damper, settings).indices
+    return settings
 
 
 def change_against_soft_percent(value: float, soft: float) -> float:

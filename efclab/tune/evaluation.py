@@ -113,6 +113,35 @@ def evaluate_point(objective: Objective, point: ParameterPoint) -> tuple[str, Ob
     return STATUS_OK, result, elapsed, ""
 
 
+def evaluate_points(
+    objective: Objective, points: Sequence[ParameterPoint]
+) -> list[tuple[str, ObjectiveResult | None, float, str]]:
+    """Evaluate several points in one worker task, as :func:`evaluate_point` does one: through the objective's
+    ``evaluate_many`` (its runs share the compiled loop's SIMD lanes); the wall time of each is the task's share.
+    Module-level: picklable."""
+    started = time.perf_counter()
+    outcomes = objective.evaluate_many(points)  # type: ignore[attr-defined]
+    share = (time.perf_counter() - started) / max(len(points), 1)
+    records = []
+    for outcome in outcomes:
+        if isinstance(outcome, EvaluationFailedError | SimulationDivergedError):
+            records.append((STATUS_FAILED, None, share, str(outcome)))
+        elif not outcome.is_finite():
+            records.append((STATUS_NON_FINITE, None, share, f"non-finite indices {outcome.indices.as_dict()}"))
+        else:
+            records.append((STATUS_OK, outcome, share, ""))
+    return records
+
+
+def points_per_task(objective: Objective) -> int:
+    """How many points of a batch one worker task evaluates: the objective's ``points_per_task`` when it has
+    ``evaluate_many``, else 1. A property of the objective, not of the executor: the tasks, and so every number,
+    are the same whatever the executor and its workers."""
+    if not callable(getattr(objective, "evaluate_many", None)):
+        return 1
+    return max(1, int(getattr(objective, "points_per_task", 1)))
+
+
 class EvaluationLog:
     """Every evaluation of a search or study, in order; saves itself to CSV and loads back."""
 
@@ -274,14 +303,21 @@ class Evaluator:
             raise ValueError("Evaluator.evaluate needs one start index per point")
         if not points:
             return []
-        futures = {
-            self.executor.submit(evaluate_point, self.objective, point): index for index, point in enumerate(points)
-        }
+        size = points_per_task(self.objective)
+        futures = {}
+        for first in range(0, len(points), size):
+            group = list(points[first : first + size])
+            if size == 1:
+                futures[self.executor.submit(evaluate_point, self.objective, group[0])] = first
+            else:
+                futures[self.executor.submit(evaluate_points, self.objective, group)] = first
         outcomes: list[tuple[str, ObjectiveResult | None, float, str] | None] = [None] * len(points)
         for future in as_completed(futures):
-            outcomes[futures[future]] = future.result()
+            first = futures[future]
+            done = [future.result()] if size == 1 else future.result()
+            outcomes[first : first + len(done)] = done
             if self.progress is not None:
-                self.progress(1)
+                self.progress(len(done))
         batch = self._batches
         self._batches += 1
         records = []

@@ -80,6 +80,38 @@ def _ride_indices(
     return RideIndices(indices.sperling, indices.jerk_rms_m_per_s3, indices.deflection_rms_m)
 
 
+def _ride_indices_many(
+    profile: str,
+    speed_km_per_h: float,
+    strategy: str,
+    parameter_sets: list[dict[str, float]],
+    seed: int,
+    duration_s: float,
+    damper_file: str | None,
+    settings: Any,
+) -> list[RideIndices | Exception]:
+    """:func:`_ride_indices` of several parameter sets, their runs sharing the SIMD lanes; a diverged run is its
+    SimulationDivergedError."""
+    from efclab.simulate.full_vehicle_runs import evaluate_indices_many
+
+    outcomes = evaluate_indices_many(
+        profile,
+        speed_km_per_h,
+        strategy,
+        parameter_sets,
+        seed=seed,
+        duration_s=duration_s,
+        damper=_damper(damper_file),
+        settings=settings,
+    )
+    return [
+        outcome
+        if isinstance(outcome, Exception)
+        else RideIndices(outcome.sperling, outcome.jerk_rms_m_per_s3, outcome.deflection_rms_m)
+        for outcome in outcomes
+    ]
+
+
 @dataclass(frozen=True)
 class FullVehicleObjective:
     """L_tos of EFC on the full-vehicle model (Eq. 39), relative to soft; a picklable callable of the point.
@@ -174,6 +206,37 @@ class FullVehicleObjective:
             )
             conditions.append(ConditionResult(profile, speed, self.seed, efc, self._soft(profile, speed)))
         return ObjectiveResult.from_conditions(conditions)
+
+    @property
+    def points_per_task(self) -> int:
+        """Points :meth:`evaluate_many` takes at once: the SIMD lanes of the exponential loop (the RK4 loop's runs
+        would go one by one: 1, so that the executor's workers share them)."""
+        from efclab.codegen.lanes import LANES
+
+        return LANES if self.settings.integrator == "exponential" else 1
+
+    def evaluate_many(self, points: list[ParameterPoint]) -> list[ObjectiveResult | Exception]:
+        """The objective at several points, each condition's runs in one call of the lanes' loop; a point whose
+        run diverged in some condition is that SimulationDivergedError."""
+        parameter_sets = [point.strategy_parameters() for point in points]
+        per_condition = []
+        for profile, speed in self.conditions:
+            outcomes = _ride_indices_many(
+                profile, speed, "efc", parameter_sets, self.seed, self.duration_s, self.damper_file, self.settings
+            )
+            per_condition.append((profile, speed, outcomes))
+        results: list[ObjectiveResult | Exception] = []
+        for index in range(len(points)):
+            conditions = []
+            failure = None
+            for profile, speed, outcomes in per_condition:
+                outcome = outcomes[index]
+                if isinstance(outcome, Exception):
+                    failure = outcome
+                    break
+                conditions.append(ConditionResult(profile, speed, self.seed, outcome, self._soft(profile, speed)))
+            results.append(failure if failure is not None else ObjectiveResult.from_conditions(conditions))
+        return results
 
     def with_seed(self, seed: int) -> FullVehicleObjective:
         """The same objective on the track of another seed (its soft references recomputed)."""

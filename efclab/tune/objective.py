@@ -220,8 +220,11 @@ class Objective(Protocol):
         ...
 
 
-# Optional, beyond the protocol: ``prepare(executor) -> Objective`` (a one-off set-up, see :func:`prepared`) and
-# ``with_seed(seed) -> Objective`` (the same objective on other irregularity seeds, for re-checking winners).
+# Optional, beyond the protocol: ``prepare(executor) -> Objective`` (a one-off set-up, see :func:`prepared`),
+# ``with_seed(seed) -> Objective`` (the same objective on other irregularity seeds, for re-checking winners) and
+# ``evaluate_many(points) -> list[ObjectiveResult | EvaluationFailedError | SimulationDivergedError]`` with
+# ``points_per_task`` (several points in one worker task, e.g. sharing SIMD lanes: a point's result may depend on
+# whether it is alone in its task, never on the executor; see :func:`efclab.tune.evaluation.points_per_task`).
 
 
 def prepared(objective: Objective, executor: Any) -> Objective:

@@ -135,6 +135,7 @@ class CompilerSettings:
         states, 382 kB of C) took 24 s of CPU at -O3 and 5 s at -O1 (the line is now the loop's,
         :class:`DelayLine`: 186 kB). The speed-varying loops (ramp, delay study: 220-245 kB): -O2 without the
         passes compiles in 2.9 s (-O1 2.6 s, -O3 4.9 s) and runs within 6 % of -O3 (-O1: 27 % slower)
+    libraries : linker arguments after the source (e.g. ``("-lmvec", "-lm")``)
     """
 
     enabled: bool = True
@@ -142,6 +143,7 @@ class CompilerSettings:
     flags: tuple[str, ...] = ("-O3", "-fno-gcse", "-fno-tree-pre", "-fno-gcse-after-reload", "-march=native")
     large_code_bytes: int = 200_000
     large_code_flags: tuple[str, ...] = ("-O2", "-fno-gcse", "-fno-tree-pre", "-fno-gcse-after-reload", "-march=native")
+    libraries: tuple[str, ...] = ()
 
     def flags_for(self, code: str) -> tuple[str, ...]:
         """The flags this code is compiled with."""
@@ -194,7 +196,7 @@ def source_fingerprint() -> str:
     import scipy
 
     digest = hashlib.sha256("\n".join([casadi.__version__, np.__version__, scipy.__version__]).encode())
-    package = Path(__file__).resolve().parent
+    package = Path(__file__).resolve().parent.parent  # efclab/, this file being efclab/codegen/__init__.py
     for path in sorted(package.rglob("*.py")):
         digest.update(str(path.relative_to(package)).encode())
         digest.update(path.read_bytes())
@@ -269,23 +271,43 @@ def _renamed(function: casadi.Function, name: str) -> casadi.Function:
 
 
 def cached_library(
-    code: str, settings: CompilerSettings, placeholder: str = PLACEHOLDER_NAME, prefix: str = "efclab"
+    code: str,
+    settings: CompilerSettings,
+    placeholder: str = PLACEHOLDER_NAME,
+    prefix: str = "efclab",
+    fallback: str | None = "using CasADi's virtual machine instead",
 ) -> tuple[str, Path] | None:
     """Compile ``code`` (written with ``placeholder`` as its name) into the cache; (exported name, library) or None.
 
-    The name is ``prefix`` and a hash of the compiler, its flags, the machine, CasADi's version and the code.
+    The name is ``prefix`` and a hash of the compiler, its flags and libraries, the machine, CasADi's version and
+    the code. A failure is logged as a warning naming ``fallback``; with ``fallback`` None it is an optional
+    library: the failure is logged at debug level and remembered in the cache (``<name>.failed``), so other
+    processes do not try again (a missing compiler is not remembered).
     """
     settings = dataclasses.replace(settings, flags=settings.flags_for(code))
-    identity = "\n".join([settings.command, *settings.flags, platform.machine(), casadi.__version__, code])
+    identity = "\n".join(
+        [settings.command, *settings.flags, *settings.libraries, platform.machine(), casadi.__version__, code]
+    )
     digest = hashlib.sha256(identity.encode("utf-8")).hexdigest()[:20]
     name = f"{prefix}_{digest}"
     library = cache_directory() / f"{name}.so"
+    failed = library.with_suffix(".failed")
+    if fallback is None and failed.exists():
+        return None
     if not library.exists():
         try:
             compile_library(code.replace(placeholder, name), library, settings)
         except (OSError, subprocess.CalledProcessError) as error:
-            detail = getattr(error, "stderr", "") or str(error)
-            logger.warning("C compilation failed, using CasADi's virtual machine instead: %s", str(detail)[:300])
+            detail = str(getattr(error, "stderr", "") or error)
+            if fallback is not None:
+                logger.warning("C compilation failed, %s: %s", fallback, detail[:300])
+                return None
+            logger.debug("optional library %s not compiled: %s", name, detail[:300])
+            if isinstance(error, subprocess.CalledProcessError):
+                try:
+                    failed.write_text(detail[-2000:], encoding="utf-8")
+                except OSError:
+                    pass
             return None
     return name, library
 
@@ -769,6 +791,7 @@ def compile_library(code: str, library: Path, settings: CompilerSettings) -> Non
         source.write_text(code, encoding="utf-8")
         temporary_library = Path(work) / "code.so"
         command = [settings.command, *settings.flags, "-fPIC", "-shared", str(source), "-o", str(temporary_library)]
+        command += settings.libraries
         logger.info("compiling %s", " ".join(command))
         subprocess.run(command, check=True, capture_output=True, text=True)
         # Copy beside the destination, then rename: another process may be compiling the same code.
