@@ -15,9 +15,12 @@ The search code never depends on which one runs: it submits a batch, then reads 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import functools
 import logging
 import multiprocessing
 import os
+import sys
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
@@ -49,6 +52,34 @@ def cap_threads(keep_set: bool = False) -> None:
     for name in THREAD_VARIABLES:
         if not (keep_set and name in os.environ):
             os.environ[name] = "1"
+
+
+# glibc's mallopt parameters (malloc.h)
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+RETAINED_ALLOCATION_BYTES = 256 << 20
+
+
+@functools.cache
+def retain_freed_memory() -> bool:
+    """Let glibc keep freed memory for the next allocation instead of giving it back to the kernel; True if set.
+
+    A 20 s closed-loop run allocates ~27 MB of states and outputs, 4 runs in the SIMD lanes ~110 MB; glibc maps
+    allocations over 32 MB (and, after a trim, smaller ones) fresh from the kernel, and faulting in and zeroing those
+    pages cost 14-25 ms per 110 MB (measured on this machine: as much as a quarter of the 4 runs' loop). With
+    allocations up to RETAINED_ALLOCATION_BYTES taken from the heap, and the heap trimmed only beyond twice that,
+    the next run reuses the pages (the process keeps up to ~0.5 GB it no longer uses). Once per process; nothing
+    is changed where the user set a ``MALLOC_*`` variable, or outside glibc.
+    """
+    if any(name.startswith("MALLOC_") for name in os.environ) or not sys.platform.startswith("linux"):
+        return False
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    return mallopt(_M_MMAP_THRESHOLD, RETAINED_ALLOCATION_BYTES) == 1 and (
+        mallopt(_M_TRIM_THRESHOLD, 2 * RETAINED_ALLOCATION_BYTES) == 1
+    )
 
 
 # How often a worker looks whether its parent is still there, s: an orphan ends within this time.

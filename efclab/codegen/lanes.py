@@ -69,16 +69,19 @@ static inline v4d tanh(v4d x) { v4d r; for (int i = 0; i < 4; ++i) r[i] = std::t
 static inline v4d fabs(v4d x) { v4d r; for (int i = 0; i < 4; ++i) r[i] = std::fabs(x[i]); return r; }
 """
 
-# The loop: lane p of every array is its last axis ([entry][lane]): x0 [S][4], q [Q][4], inputs [steps][U][4],
-# states [steps][S][4], outputs [steps][O][4]; the matrices (T, G, H column-major, as the single loop's constants
+# The loop: lane p of an input array is its last axis ([entry][lane]): x0 [S][4], q [Q][4], inputs [steps][U][4];
+# each lane's states [steps][S] and outputs [steps][O] are its own arrays (states[p], outputs[p]: a run's results
+# are laid out as the single loop's, and arrays of one run stay under glibc's mmap threshold, so that they reuse
+# freed memory instead of faulting in new pages: 4 runs' interleaved states and outputs, 110 MB for 20 s, cost 17 ms
+# of page faults a call); the matrices (T, G, H column-major, as the single loop's constants
 # after q) are the same for every lane. stopped[p] is -1 while lane p runs; the first implausible state row of a
 # lane (the single loop's check) is written there and the lane runs on (its numbers are then meaningless, the
 # other lanes' unchanged); the loop stops when every lane has stopped. Returns 0, 1 if the step failed, -1 if out
 # of memory.
 _LOOP = r"""
 extern "C" int PLACEHOLDER_lanes(const double* x0, const double* inputs, const double* q, const double* matrices,
-                                 double* states, double* outputs, long long steps, long long bounded, double bound,
-                                 long long* stopped) {
+                                 double* const* states, double* const* outputs, long long steps, long long bounded,
+                                 double bound, long long* stopped, int shared_inputs) {
   const v4d* arg[ARGUMENTS];
   v4d* res[RESULTS];
   const double* transition = matrices;
@@ -128,8 +131,13 @@ extern "C" int PLACEHOLDER_lanes(const double* x0, const double* inputs, const d
       if (!running) break;
     }
     if (k == steps) break;
-    const v4du* u_k = (const v4du*) inputs + k * INPUT_SIZE;
-    for (int i = 0; i < INPUT_SIZE; ++i) u[i] = u_k[i];
+    if (shared_inputs) {
+      const double* u_k = inputs + k * INPUT_SIZE;
+      for (int i = 0; i < INPUT_SIZE; ++i) u[i] = VB(u_k[i]);
+    } else {
+      const v4du* u_k = (const v4du*) inputs + k * INPUT_SIZE;
+      for (int i = 0; i < INPUT_SIZE; ++i) u[i] = u_k[i];
+    }
     for (int b = 0; b < FREE_ROWS; b += FREE_BLOCK) {
       v4d sum[FREE_BLOCK];
       for (int i = 0; i < FREE_BLOCK; ++i) sum[i] = VZ;
@@ -167,13 +175,13 @@ extern "C" int PLACEHOLDER_lanes(const double* x0, const double* inputs, const d
       }
       for (int i = 0; i < rows; ++i) x_next[b + i] += sum[i];
     }
-    v4du* kept = (v4du*) states + k * STATE_SIZE;
-    for (int i = 0; i < STATE_SIZE; ++i) {
-      x[i] = x_next[i];
-      kept[i] = x_next[i];
+    for (int i = 0; i < STATE_SIZE; ++i) x[i] = x_next[i];
+    for (int p = 0; p < 4; ++p) {
+      double* kept = states[p] + k * STATE_SIZE;
+      double* out = outputs[p] + k * OUTPUT_SIZE;
+      for (int i = 0; i < STATE_SIZE; ++i) kept[i] = x_next[i][p];
+      for (int i = 0; i < OUTPUT_SIZE; ++i) out[i] = y[i][p];
     }
-    v4du* out = (v4du*) outputs + k * OUTPUT_SIZE;
-    for (int i = 0; i < OUTPUT_SIZE; ++i) out[i] = y[i];
   }
   free(memory);
   free(free_gain);
@@ -270,30 +278,33 @@ class LaneStepper:
         x0: np.ndarray,
         inputs: np.ndarray,
         constants: np.ndarray,
-        states: np.ndarray,
-        outputs: np.ndarray,
+        states: list[np.ndarray],
+        outputs: list[np.ndarray],
         bound: tuple[int, float] | None = None,
         stopped: np.ndarray | None = None,
     ) -> np.ndarray:
         """Run K <= LANES runs over ``steps`` steps; the first implausible state row of each run (-1: none).
 
-        ``x0`` S x K, ``inputs`` steps x U x K, ``constants`` C x K (the single loop's constants of each run, the
-        matrices after q the same for all), ``states`` steps x S x K and ``outputs`` steps x O x K receive the
-        results (C-contiguous float64): the run is the last axis. ``bound`` as :meth:`Stepper.run`, checked per
-        run: a run that became implausible (its row in the result, its later rows meaningless) does not stop the
-        others. ``stopped``: the result of an earlier call on the same runs (a chunk before): runs stopped there
-        are not checked again (their index is kept).
+        ``x0`` S x K, ``inputs`` steps x U x K (or steps x U: the same inputs for every run), ``constants`` C x K
+        (the single loop's constants of each run, the matrices after q the same for all): the run is the last
+        axis. ``states`` and ``outputs``: one array per run, steps x S and steps x O (C-contiguous float64), that
+        receive its results. ``bound`` as :meth:`Stepper.run`, checked per run: a run that became implausible
+        (its row in the result, its later rows meaningless) does not stop the others. ``stopped``: the result of
+        an earlier call on the same runs (a chunk before): runs stopped there are not checked again (their index
+        is kept).
         """
         count = x0.shape[-1]
         steps = inputs.shape[0]
-        expected = {
-            "x0": (x0, (self.state_size, count)),
-            "inputs": (inputs, (steps, self.input_size, count)),
-            "constants": (constants, (self.constant_size, count)),
-            "states": (states, (steps, self.state_size, count)),
-            "outputs": (outputs, (steps, self.output_size, count)),
-        }
-        for label, (array, shape) in expected.items():
+        expected = [
+            ("x0", x0, (self.state_size, count)),
+            ("inputs", inputs, (steps, self.input_size) if inputs.ndim == 2 else (steps, self.input_size, count)),
+            ("constants", constants, (self.constant_size, count)),
+        ]
+        if len(states) != count or len(outputs) != count:
+            raise ValueError(f"lane stepper {self.name}: one states and one outputs array per run")
+        expected += [("states", array, (steps, self.state_size)) for array in states]
+        expected += [("outputs", array, (steps, self.output_size)) for array in outputs]
+        for label, array, shape in expected:
             if array.shape != shape or array.dtype != np.float64 or not array.flags.c_contiguous:
                 raise ValueError(f"lane stepper {self.name}: {label} must be C-contiguous float64 {shape}")
         if not 1 <= count <= LANES:
@@ -304,10 +315,14 @@ class LaneStepper:
             raise ValueError(f"lane stepper {self.name}: the runs' linear parts differ (one vehicle per call)")
         if self._run is None or count == 1:
             return self._run_one_by_one(x0, inputs, constants, states, outputs, bound, stopped)
-        padded = [self._padded(array, count) for array in (x0, inputs, constants[: self.step_constants])]
-        out = [array if count == LANES else np.empty((*array.shape[:-1], LANES)) for array in (states, outputs)]
+        shared_inputs = inputs.ndim == 2
+        padded = [self._padded(array, count) for array in (x0, constants[: self.step_constants])]
+        padded.insert(1, inputs if shared_inputs else self._padded(inputs, count))
         lanes_stopped = np.concatenate([stopped, np.full(LANES - count, -1, dtype=np.int64)])
-        lanes_stopped[count:] = lanes_stopped[0]  # the padding lanes are lane 0's run
+        lanes_stopped[count:] = lanes_stopped[0]  # the padding lanes are run 0 again, written into its arrays
+        runs = [lane if lane < count else 0 for lane in range(LANES)]
+        state_rows = (ctypes.c_void_p * LANES)(*(states[run].ctypes.data for run in runs))
+        output_rows = (ctypes.c_void_p * LANES)(*(outputs[run].ctypes.data for run in runs))
         bounded, limit = (-1, np.inf) if bound is None else (int(bound[0]), float(bound[1]))
         shared = np.ascontiguousarray(matrices[:, 0])  # held here: the call reads it by address
         flag = self._run(
@@ -315,17 +330,16 @@ class LaneStepper:
             padded[1].ctypes.data,
             padded[2].ctypes.data,
             shared.ctypes.data,
-            out[0].ctypes.data,
-            out[1].ctypes.data,
+            state_rows,
+            output_rows,
             steps,
             bounded,
             limit,
             lanes_stopped.ctypes.data,
+            int(shared_inputs),
         )
         if flag != 0:
             raise RuntimeError(f"compiled lane stepper {self.name} failed (code {flag})")
-        if count < LANES:
-            states[...], outputs[...] = out[0][..., :count], out[1][..., :count]
         return lanes_stopped[:count].copy()
 
     @staticmethod
@@ -339,15 +353,11 @@ class LaneStepper:
         for lane in range(x0.shape[-1]):
             if stopped[lane] >= 0:
                 continue
-            lane_states = np.empty((inputs.shape[0], self.state_size))
-            lane_outputs = np.empty((inputs.shape[0], self.output_size))
             try:
-                self.single.run(
-                    x0[:, lane], inputs[:, :, lane], constants[:, lane], lane_states, lane_outputs, bound=bound
-                )
+                lane_inputs = inputs if inputs.ndim == 2 else inputs[:, :, lane]
+                self.single.run(x0[:, lane], lane_inputs, constants[:, lane], states[lane], outputs[lane], bound=bound)
             except ImplausibleStateError as error:
                 stopped[lane] = error.row
-            states[:, :, lane], outputs[:, :, lane] = lane_states, lane_outputs
         return stopped
 
 
@@ -402,6 +412,7 @@ def compile_lane_stepper(
             continue
         run.restype = ctypes.c_int
         run.argtypes = [ctypes.c_void_p] * 6 + [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double, ctypes.c_void_p]
+        run.argtypes += [ctypes.c_int]
         return LaneStepper(single, step.numel_in(2), exported, run)
     logger.debug("no lanes' library for %s: its runs go one by one", step.name())
     return LaneStepper(single, step.numel_in(2), "single", None)

@@ -60,6 +60,7 @@ from efclab.control.base import Strategy
 from efclab.errors import InputError, SimulationDivergedError
 from efclab.models.damper.base import DamperModel, Demand, Measurement
 from efclab.models.vehicle.base import LinearVehicle
+from efclab.parallel import retain_freed_memory
 from efclab.simulate.exponential import VehicleDiscretisation, discretise
 from efclab.simulate.result import SimulationResult
 
@@ -790,6 +791,7 @@ class CompiledSimulator:
     def __init__(self, loop: ClosedLoop):
         self.loop = loop
         self.stepper = loop.stepper()
+        retain_freed_memory()  # every run allocates its states and outputs anew (tens of MB)
 
     def simulate(
         self,
@@ -887,11 +889,18 @@ class CompiledSimulator:
                 except SimulationDivergedError as error:
                     results.append(error)
                 continue
-            results.extend(self._lanes_group([checked[i] for i in group], [vectors[i] for i in group], keep_states))
+            # the tuner's runs share the track and the noise (one seed): one input row per step, broadcast in the loop
+            shared = all(track_inputs[i] is track_inputs[first] and noises[i] is noises[first] for i in group)
+            group_inputs = [checked[i] for i in group]
+            results.extend(self._lanes_group(group_inputs, [vectors[i] for i in group], keep_states, shared))
         return results
 
     def _lanes_group(
-        self, inputs: list[tuple[np.ndarray, np.ndarray | None]], vectors: list[np.ndarray], keep_states: bool
+        self,
+        inputs: list[tuple[np.ndarray, np.ndarray | None]],
+        vectors: list[np.ndarray],
+        keep_states: bool,
+        shared: bool,
     ) -> list[SimulationResult | SimulationDivergedError]:
         loop = self.loop
         stepper = loop.lane_stepper()
@@ -899,10 +908,12 @@ class CompiledSimulator:
         steps = inputs[0][0].shape[0] - 1
         chunk = loop.settings.chunk_steps
         constants = np.ascontiguousarray(np.stack([loop.constants(vector) for vector in vectors], axis=-1))
-        all_states = np.empty((steps + 1 if keep_states else min(chunk, steps) + 1, loop.state_size, lanes))
-        all_states[0] = loop.initial_state()[:, None]
-        outputs = np.empty((steps, len(loop.output_names), lanes))
-        buffer = np.empty((min(chunk, steps), loop.input_size, lanes))
+        rows = steps + 1 if keep_states else min(chunk, steps) + 1
+        all_states = [np.empty((rows, loop.state_size)) for _ in vectors]  # one run's arrays, as simulate's
+        outputs = [np.empty((steps, len(loop.output_names))) for _ in vectors]
+        for states in all_states:
+            states[0] = loop.initial_state()
+        buffer = np.empty((min(chunk, steps), loop.input_size) + (() if shared else (lanes,)))
         bound = (2 * loop.vehicle.size, loop.settings.state_limit)
         stopped = np.full(lanes, -1, dtype=np.int64)
         diverged_after = np.full(lanes, -1, dtype=np.int64)  # control steps run when a lane became implausible
@@ -910,31 +921,35 @@ class CompiledSimulator:
             stop = min(first + chunk, steps)
             row = first if keep_states else 0
             block = buffer[: stop - first]
-            for lane, (track, noise) in enumerate(inputs):
-                loop.input_block(track, noise, first, stop, block[:, :, lane])
-            start = np.ascontiguousarray(all_states[row])
-            states = all_states[row + 1 : row + 1 + stop - first]
-            chunk_outputs = outputs[first:stop]
-            if not (states.flags.c_contiguous and chunk_outputs.flags.c_contiguous):
-                raise AssertionError("the lanes' arrays must be contiguous")  # a defect, not an input
+            if shared:
+                loop.input_block(*inputs[0], first, stop, block)
+            else:
+                for lane, (track, noise) in enumerate(inputs):
+                    loop.input_block(track, noise, first, stop, block[:, :, lane])
+            start = np.ascontiguousarray(np.stack([states[row] for states in all_states], axis=-1))
+            chunk_states = [states[row + 1 : row + 1 + stop - first] for states in all_states]
+            chunk_outputs = [lane_outputs[first:stop] for lane_outputs in outputs]
             before = stopped.copy()
-            stopped = stepper.run(start, np.ascontiguousarray(block), constants, states, chunk_outputs, bound, stopped)
+            stopped = stepper.run(
+                start, np.ascontiguousarray(block), constants, chunk_states, chunk_outputs, bound, stopped
+            )
             new = (before < 0) & (stopped >= 0)
             diverged_after[new] = first + stopped[new] + 1
             if np.all(stopped >= 0):
                 break
             if not keep_states:
-                all_states[0] = states[-1]
+                for states in all_states:
+                    states[0] = states[stop - first]
         results: list[SimulationResult | SimulationDivergedError] = []
         for lane, vector in enumerate(vectors):
             if diverged_after[lane] >= 0:
                 results.append(divergence_error(loop, int(diverged_after[lane])))
                 continue
             if keep_states:
-                kept, final = all_states[:steps, :, lane], all_states[steps, :, lane].copy()
+                kept, final = all_states[lane][:steps], all_states[lane][steps].copy()
             else:
-                kept, final = np.empty((0, loop.state_size)), all_states[0, :, lane].copy()
-            results.append(simulation_result(loop, kept, outputs[:, :, lane], final, vector, "compiled-lanes"))
+                kept, final = np.empty((0, loop.state_size)), all_states[lane][0].copy()
+            results.append(simulation_result(loop, kept, outputs[lane], final, vector, "compiled-lanes"))
         return results
 
     def simulate_many(

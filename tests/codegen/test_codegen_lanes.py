@@ -63,11 +63,12 @@ def steppers():
 
 
 def _run(lanes, x0, inputs, constants, bound=None, stopped=None):
+    """(states, outputs) as steps x entries x runs, and the runs' stopped rows."""
     count = x0.shape[1]
-    states = np.empty((STEPS, 3, count))
-    outputs = np.empty((STEPS, 4, count))
+    states = [np.empty((STEPS, 3)) for _ in range(count)]
+    outputs = [np.empty((STEPS, 4)) for _ in range(count)]
     stopped = lanes.run(x0, inputs, constants, states, outputs, bound, stopped)
-    return states, outputs, stopped
+    return np.stack(states, axis=-1), np.stack(outputs, axis=-1), stopped
 
 
 def _single(single, x0, inputs, constants, lane, bound=None):
@@ -104,6 +105,16 @@ def test_a_run_does_not_depend_on_its_companions_or_its_lane(steppers):
     pair = [3, 1]
     _, outputs_pair, _ = _run(lanes, *(np.ascontiguousarray(array[..., pair]) for array in (x0, inputs, constants)))
     assert np.array_equal(outputs_pair[:, :, 0], outputs[:, :, 3])
+
+
+@needs_cxx
+def test_inputs_shared_by_every_run_are_broadcast(steppers):
+    _, _, lanes = steppers
+    x0, inputs, constants = _runs(3, np.random.default_rng(11))
+    shared = np.ascontiguousarray(inputs[:, :, 0])
+    _, outputs_shared, _ = _run(lanes, x0, shared, constants)
+    _, outputs_given, _ = _run(lanes, x0, np.ascontiguousarray(np.repeat(shared[:, :, None], 3, axis=2)), constants)
+    assert np.array_equal(outputs_shared, outputs_given)
 
 
 @needs_cxx
