@@ -44,29 +44,35 @@ LANES = 4
 # lanes each, with the broadcast column entry and the right-hand side, within AVX2's 16 registers.
 FREE_BLOCK_ROWS, BACK_BLOCK_ROWS = 8, 6
 
-# Vector helpers the rewritten code calls. A vector comparison gives a mask of -1/0 integers, VM makes it 1.0/0.0
-# (CasADi's value of a comparison); sqrt, tanh and fabs lane by lane (gcc makes the loops single instructions where
-# the ISA has one); exp by glibc's vector exp (libmvec, -DLIBMVEC) when it links, else lane by lane.
+# Vector helpers the rewritten code calls (LANE_COUNT doubles in a vreal). A vector comparison gives a mask of -1/0
+# integers, VM makes it 1.0/0.0 (CasADi's value of a comparison); sqrt, tanh and fabs lane by lane (gcc makes the
+# loops single instructions where the ISA has one); exp by glibc's vector exp (libmvec, -DLIBMVEC) when it links
+# and the ISA gcc compiles for has the variant's instructions (AVX2 and FMA: _ZGVdN4v_exp; AVX-512: _ZGVeN8v_exp;
+# calling one elsewhere would be an illegal instruction), else lane by lane.
 _PRELUDE = r"""
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
-typedef double v4d __attribute__((vector_size(32)));
-typedef double v4du __attribute__((vector_size(32), aligned(8)));
-typedef long long v4i __attribute__((vector_size(32)));
-#define VB(x) ((v4d){(x), (x), (x), (x)})
-#define VM(m) __builtin_convertvector(-(m), v4d)
-#define VZ ((v4d){0., 0., 0., 0.})
+#define LANE_COUNT LANES_HERE
+typedef double vreal __attribute__((vector_size(8 * LANE_COUNT)));
+typedef double vrealu __attribute__((vector_size(8 * LANE_COUNT), aligned(8)));
+typedef long long vint __attribute__((vector_size(8 * LANE_COUNT)));
+#define VZ ((vreal){})
+#define VB(x) (VZ + (x))
+#define VM(m) __builtin_convertvector(-(m), vreal)
 #define VSEL(c, x) ((c) != 0. ? (x) : VZ)
-#ifdef LIBMVEC
-extern "C" v4d _ZGVdN4v_exp(v4d);
-static inline v4d exp(v4d x) { return _ZGVdN4v_exp(x); }
+#if defined(LIBMVEC) && LANE_COUNT == 4 && defined(__AVX2__) && defined(__FMA__)
+extern "C" vreal _ZGVdN4v_exp(vreal);
+static inline vreal exp(vreal x) { return _ZGVdN4v_exp(x); }
+#elif defined(LIBMVEC) && LANE_COUNT == 8 && defined(__AVX512F__)
+extern "C" vreal _ZGVeN8v_exp(vreal);
+static inline vreal exp(vreal x) { return _ZGVeN8v_exp(x); }
 #else
-static inline v4d exp(v4d x) { v4d r; for (int i = 0; i < 4; ++i) r[i] = std::exp(x[i]); return r; }
+static inline vreal exp(vreal x) { vreal r; for (int i = 0; i < LANE_COUNT; ++i) r[i] = std::exp(x[i]); return r; }
 #endif
-static inline v4d sqrt(v4d x) { v4d r; for (int i = 0; i < 4; ++i) r[i] = std::sqrt(x[i]); return r; }
-static inline v4d tanh(v4d x) { v4d r; for (int i = 0; i < 4; ++i) r[i] = std::tanh(x[i]); return r; }
-static inline v4d fabs(v4d x) { v4d r; for (int i = 0; i < 4; ++i) r[i] = std::fabs(x[i]); return r; }
+static inline vreal sqrt(vreal x) { vreal r; for (int i = 0; i < LANE_COUNT; ++i) r[i] = std::sqrt(x[i]); return r; }
+static inline vreal tanh(vreal x) { vreal r; for (int i = 0; i < LANE_COUNT; ++i) r[i] = std::tanh(x[i]); return r; }
+static inline vreal fabs(vreal x) { vreal r; for (int i = 0; i < LANE_COUNT; ++i) r[i] = std::fabs(x[i]); return r; }
 """
 
 # The loop: lane p of an input array is its last axis ([entry][lane]): x0 [S][4], q [Q][4], inputs [steps][U][4];
@@ -82,14 +88,14 @@ _LOOP = r"""
 extern "C" int PLACEHOLDER_lanes(const double* x0, const double* inputs, const double* q, const double* matrices,
                                  double* const* states, double* const* outputs, long long steps, long long bounded,
                                  double bound, long long* stopped, int shared_inputs) {
-  const v4d* arg[ARGUMENTS];
-  v4d* res[RESULTS];
+  const vreal* arg[ARGUMENTS];
+  vreal* res[RESULTS];
   const double* transition = matrices;
   const double* input_gain = transition + FREE_SIZE * LINEAR_SIZE;
   const double* coupling_gain = input_gain + FREE_SIZE * LINEAR_INPUTS;
   const size_t vectors = STATE_SIZE * 2 + INPUT_SIZE + STEP_CONSTANTS + FREE_ROWS + OUTPUT_SIZE + COUPLING_SIZE + 1
                          + REAL_WORK + 1;
-  v4d* memory = static_cast<v4d*>(aligned_alloc(32, sizeof(v4d) * vectors));
+  vreal* memory = static_cast<vreal*>(aligned_alloc(sizeof(vreal), sizeof(vreal) * vectors));
   double* free_gain = static_cast<double*>(calloc(FREE_ROWS * (LINEAR_SIZE + LINEAR_INPUTS), sizeof(double)));
   double* back_gain = static_cast<double*>(calloc(BACK_ROWS * COUPLING_SIZE + 1, sizeof(double)));
   casadi_int* iw = static_cast<casadi_int*>(malloc(sizeof(casadi_int) * (INTEGER_WORK + 1)));
@@ -100,31 +106,31 @@ extern "C" int PLACEHOLDER_lanes(const double* x0, const double* inputs, const d
     free(iw);
     return -1;
   }
-  v4d* x = memory;
-  v4d* x_next = x + STATE_SIZE;
-  v4d* u = x_next + STATE_SIZE;
-  v4d* qq = u + INPUT_SIZE;
-  v4d* f = qq + STEP_CONSTANTS;
-  v4d* y = f + FREE_ROWS;
-  v4d* r = y + OUTPUT_SIZE;
-  v4d* w = r + COUPLING_SIZE + 1;
+  vreal* x = memory;
+  vreal* x_next = x + STATE_SIZE;
+  vreal* u = x_next + STATE_SIZE;
+  vreal* qq = u + INPUT_SIZE;
+  vreal* f = qq + STEP_CONSTANTS;
+  vreal* y = f + FREE_ROWS;
+  vreal* r = y + OUTPUT_SIZE;
+  vreal* w = r + COUPLING_SIZE + 1;
   for (int j = 0; j < LINEAR_SIZE; ++j)
     memcpy(free_gain + j * FREE_ROWS, transition + j * FREE_SIZE, sizeof(double) * FREE_SIZE);
   for (int j = 0; j < LINEAR_INPUTS; ++j)
     memcpy(free_gain + (LINEAR_SIZE + j) * FREE_ROWS, input_gain + j * FREE_SIZE, sizeof(double) * FREE_SIZE);
   for (int j = 0; j < COUPLING_SIZE; ++j)
     memcpy(back_gain + j * BACK_ROWS, coupling_gain + j * LINEAR_SIZE, sizeof(double) * LINEAR_SIZE);
-  for (int i = 0; i < STATE_SIZE; ++i) x[i] = ((const v4du*) x0)[i];
-  for (int i = 0; i < STEP_CONSTANTS; ++i) qq[i] = ((const v4du*) q)[i];
+  for (int i = 0; i < STATE_SIZE; ++i) x[i] = ((const vrealu*) x0)[i];
+  for (int i = 0; i < STEP_CONSTANTS; ++i) qq[i] = ((const vrealu*) q)[i];
   int flag = 0;
   long long k;
   for (k = 0; k <= steps; ++k) {
     if (bounded >= 0 && k > 0) {  // the state after step k - 1, as the single loop checks it
-      v4i bad = {0, 0, 0, 0};
+      vint bad = {};
       for (long long i = 0; i < bounded; ++i) bad |= ~((x[i] <= VB(bound)) & (x[i] >= VB(-bound)));
       for (long long i = bounded; i < STATE_SIZE; ++i) bad |= ~(x[i] - x[i] == VZ);
       int running = 0;
-      for (int p = 0; p < 4; ++p) {
+      for (int p = 0; p < LANE_COUNT; ++p) {
         if (stopped[p] < 0 && bad[p]) stopped[p] = k - 1;
         running += stopped[p] < 0;
       }
@@ -135,19 +141,19 @@ extern "C" int PLACEHOLDER_lanes(const double* x0, const double* inputs, const d
       const double* u_k = inputs + k * INPUT_SIZE;
       for (int i = 0; i < INPUT_SIZE; ++i) u[i] = VB(u_k[i]);
     } else {
-      const v4du* u_k = (const v4du*) inputs + k * INPUT_SIZE;
+      const vrealu* u_k = (const vrealu*) inputs + k * INPUT_SIZE;
       for (int i = 0; i < INPUT_SIZE; ++i) u[i] = u_k[i];
     }
     for (int b = 0; b < FREE_ROWS; b += FREE_BLOCK) {
-      v4d sum[FREE_BLOCK];
+      vreal sum[FREE_BLOCK];
       for (int i = 0; i < FREE_BLOCK; ++i) sum[i] = VZ;
       for (int j = 0; j < LINEAR_SIZE; ++j) {
-        const v4d value = x[j];
+        const vreal value = x[j];
         const double* column = free_gain + j * FREE_ROWS + b;
         for (int i = 0; i < FREE_BLOCK; ++i) sum[i] += column[i] * value;
       }
       for (int j = 0; j < LINEAR_INPUTS; ++j) {
-        const v4d value = u[j];
+        const vreal value = u[j];
         const double* column = free_gain + (LINEAR_SIZE + j) * FREE_ROWS + b;
         for (int i = 0; i < FREE_BLOCK; ++i) sum[i] += column[i] * value;
       }
@@ -165,18 +171,18 @@ extern "C" int PLACEHOLDER_lanes(const double* x0, const double* inputs, const d
       break;
     }
     for (int b = 0; b < BACK_ROWS; b += BACK_BLOCK) {
-      v4d sum[BACK_BLOCK];
+      vreal sum[BACK_BLOCK];
       const int rows = LINEAR_SIZE - b < BACK_BLOCK ? LINEAR_SIZE - b : BACK_BLOCK;
       for (int i = 0; i < BACK_BLOCK; ++i) sum[i] = VZ;
       for (int j = 0; j < COUPLING_SIZE; ++j) {
-        const v4d value = r[j];
+        const vreal value = r[j];
         const double* column = back_gain + j * BACK_ROWS + b;
         for (int i = 0; i < BACK_BLOCK; ++i) sum[i] += column[i] * value;
       }
       for (int i = 0; i < rows; ++i) x_next[b + i] += sum[i];
     }
     for (int i = 0; i < STATE_SIZE; ++i) x[i] = x_next[i];
-    for (int p = 0; p < 4; ++p) {
+    for (int p = 0; p < LANE_COUNT; ++p) {
       double* kept = states[p] + k * STATE_SIZE;
       double* out = outputs[p] + k * OUTPUT_SIZE;
       for (int i = 0; i < STATE_SIZE; ++i) kept[i] = x_next[i][p];
@@ -203,7 +209,7 @@ def vectorised_step_code(step: casadi.Function, name: str) -> tuple[str, str]:
     writes that is not valid for a vector (a scalar assignment, a logical and/or) fails to compile: no silent
     scalar meaning is given to a vector.
     """
-    generator = casadi.CodeGenerator(f"{name}.c", {"with_header": False, "casadi_real": "v4d"})
+    generator = casadi.CodeGenerator(f"{name}.c", {"with_header": False, "casadi_real": "vreal"})
     generator.add(_renamed(step, name))
     code = generator.dump()
     wrapper = re.search(rf"CASADI_SYMBOL_EXPORT int {name}\([^)]*\)\s*\{{\s*return (casadi_f\d+)\(", code)
@@ -399,7 +405,7 @@ def compile_lane_stepper(
     loop = _LOOP
     for key in sorted(sizes, key=len, reverse=True):  # longest first: FREE_SIZE before a shorter key inside it
         loop = re.sub(rf"\b{key}\b", str(sizes[key]), loop)
-    code = _PRELUDE + step_code + loop
+    code = _PRELUDE.replace("LANES_HERE", str(LANES)) + step_code + loop
     for attempt in lane_settings.attempts(settings):
         built = cached_library(code, attempt, placeholder="PLACEHOLDER", prefix="efclab_lanes", fallback=None)
         if built is None:
