@@ -712,27 +712,34 @@ def compile_linear_stepper(
     function = linear_stepper_function(step, linear_size, linear_inputs)
     if not settings.enabled:
         return Stepper(function, "virtual-machine", None)
-    sizes = {
-        "ARGUMENTS": step.sz_arg(),
-        "RESULTS": step.sz_res(),
-        "INTEGER_WORK": step.sz_iw(),
-        "REAL_WORK": step.sz_w(),
-        "STATE_SIZE": step.numel_in(0),
-        "INPUT_SIZE": step.numel_in(1),
-        "OUTPUT_SIZE": step.numel_out(1),
-        "STEP_CONSTANTS": step.numel_in(2),
+    sizes = linear_step_sizes(step, linear_size, linear_inputs) | {
         "FREE_ROWS": -(-step.numel_in(3) // LINEAR_BLOCK_ROWS) * LINEAR_BLOCK_ROWS,
         "LINEAR_ROWS": -(-linear_size // LINEAR_BLOCK_ROWS) * LINEAR_BLOCK_ROWS,
         "BLOCK": LINEAR_BLOCK_ROWS,
-        "FREE_SIZE": step.numel_in(3),
-        "LINEAR_SIZE": linear_size,
-        "LINEAR_INPUTS": linear_inputs,
-        "COUPLING_SIZE": step.numel_out(2),
     }
     loop = _loop_code(_LINEAR_STEPPER_LOOP)
     for key, value in sizes.items():
         loop = loop.replace(key, str(int(value)))
     return _loaded_stepper(function, cached_library(generated_code(step) + loop, settings))
+
+
+def linear_step_sizes(step: casadi.Function, linear_size: int, linear_inputs: int) -> dict[str, int]:
+    """The sizes a linear stepper's loop is written for (its C's placeholders): the step's work arrays, inputs and
+    outputs, and the linear part's."""
+    return {
+        "ARGUMENTS": int(step.sz_arg()),
+        "RESULTS": int(step.sz_res()),
+        "INTEGER_WORK": int(step.sz_iw()),
+        "REAL_WORK": int(step.sz_w()),
+        "STATE_SIZE": int(step.numel_in(0)),
+        "INPUT_SIZE": int(step.numel_in(1)),
+        "OUTPUT_SIZE": int(step.numel_out(1)),
+        "STEP_CONSTANTS": int(step.numel_in(2)),
+        "FREE_SIZE": int(step.numel_in(3)),
+        "LINEAR_SIZE": int(linear_size),
+        "LINEAR_INPUTS": int(linear_inputs),
+        "COUPLING_SIZE": int(step.numel_out(2)),
+    }
 
 
 def _loop_code(loop: str) -> str:

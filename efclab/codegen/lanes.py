@@ -35,6 +35,7 @@ from efclab.codegen import (
     Stepper,
     _renamed,
     cached_library,
+    linear_step_sizes,
 )
 
 logger = logging.getLogger(__name__)
@@ -383,23 +384,11 @@ def compile_lane_stepper(
         return LaneStepper(single, step.numel_in(2), "single", None)
     name = "efclab_lanes_step"
     step_code, internal = vectorised_step_code(step, name)
-    sizes = {
-        "ARGUMENTS": step.sz_arg(),
-        "RESULTS": step.sz_res(),
-        "INTEGER_WORK": step.sz_iw(),
-        "REAL_WORK": step.sz_w(),
-        "STATE_SIZE": step.numel_in(0),
-        "INPUT_SIZE": step.numel_in(1),
-        "OUTPUT_SIZE": step.numel_out(1),
-        "STEP_CONSTANTS": step.numel_in(2),
+    sizes = linear_step_sizes(step, linear_size, linear_inputs) | {
         "FREE_ROWS": -(-step.numel_in(3) // FREE_BLOCK_ROWS) * FREE_BLOCK_ROWS,
         "BACK_ROWS": -(-linear_size // BACK_BLOCK_ROWS) * BACK_BLOCK_ROWS,
         "FREE_BLOCK": FREE_BLOCK_ROWS,
         "BACK_BLOCK": BACK_BLOCK_ROWS,
-        "FREE_SIZE": step.numel_in(3),
-        "LINEAR_SIZE": linear_size,
-        "LINEAR_INPUTS": linear_inputs,
-        "COUPLING_SIZE": step.numel_out(2),
         "STEP": internal,
     }
     loop = _LOOP

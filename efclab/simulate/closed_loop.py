@@ -866,7 +866,7 @@ class CompiledSimulator:
         whichever group or lane it is in (each lane does exactly its own arithmetic); a group of one goes through
         the single loop (:meth:`simulate`), whose numbers are the lanes' to rounding (~1e-13 of an output's
         peak). A run that diverges is returned as its :class:`SimulationDivergedError` (as :meth:`simulate`
-        would raise it), the others run on. The results' outputs are views of the group's arrays.
+        would raise it), the others run on.
         """
         loop = self.loop
         count = len(track_inputs)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Any
@@ -27,6 +27,7 @@ from efclab.simulate.evaluation_settings import (
 from efclab.simulate.full_vehicle_runs import EvaluationRun, IndexTable, run_evaluation
 from efclab.simulate.plotting import plot_compare
 from efclab.simulate.ramp_and_delay import DelayStudySettings, SpeedRampSettings, delay_study, speed_ramp
+from efclab.simulate.run_indices import EvaluationIndices
 from efclab.simulate.seed_statistics import condition_rankings, paired_differences, ranking_groups
 from efclab.simulate.tuned_controllers import TunedController, run_tuned
 
@@ -299,6 +300,7 @@ def run_compare(
             progress=(lambda count, _total: progress(f"seed table {count}/{_total}")) if progress else None,
             controllers=settings.controllers,
             executor=executor,
+            known={settings.seed: [indices for indices, _ in tables]},  # the same runs, row for row
         )
     return CompareResult(
         table=IndexTable(tuple(indices for indices, _ in tables)),
@@ -338,12 +340,14 @@ def seed_table(
     progress: Callable[[int, int], None] | None = None,
     controllers: Sequence[TunedController] = (),
     executor: Executor | None = None,
+    known: Mapping[int, Sequence[EvaluationIndices]] | None = None,
 ):
     """The index table on each seed's track: one row per (seed, profile, speed, strategy) (indices_by_seed.csv).
 
     Every strategy of a seed and condition runs on the same track (common random numbers), so differences between
     strategies are not blurred by the track scatter between seeds. Tuned ``controllers`` add rows ``efc:<label>``.
-    ``executor`` runs the rows (one task each; the table is the same, row for row, as in one process).
+    ``executor`` runs the rows (one task each; the table is the same, row for row, as in one process). ``known``:
+    rows already computed, per seed in the table's order (compare's own table on its seed: not run again).
     """
     import pandas
 
@@ -359,17 +363,27 @@ def seed_table(
         (seed, rows + [(profile, speed, "efc", c) for profile, speed in conditions for c in controllers])
         for seed, rows in tasks
     ]
-    flat = [(seed, row) for seed, rows in tasks for row in rows]
+    known = dict(known or {})
+    for seed, rows in tasks:
+        if seed in known and len(known[seed]) != len(rows):
+            raise ValueError(f"seed_table: {len(known[seed])} known rows for seed {seed}, its table has {len(rows)}")
+    flat = [(seed, row) for seed, rows in tasks if seed not in known for row in rows]
     if executor is None:  # computed as they are read (the progress follows)
-        outcomes = (_seed_row(p, s, n, seed, damper, settings, c) for seed, (p, s, n, c) in flat)
+        computed = (_seed_row(p, s, n, seed, damper, settings, c) for seed, (p, s, n, c) in flat)
     else:
         futures = [executor.submit(_seed_row, p, s, n, seed, damper, settings, c) for seed, (p, s, n, c) in flat]
-        outcomes = (future.result() for future in futures)
+        computed = (future.result() for future in futures)
+
+    def in_table_order():
+        for seed, rows in tasks:
+            yield from known[seed] if seed in known else (next(computed) for _ in rows)
+
+    total = sum(len(rows) for _, rows in tasks)
     rows_done = []
-    for outcome in outcomes:
+    for outcome in in_table_order():
         rows_done.append(outcome)
         if progress is not None:
-            progress(len(rows_done), len(flat))
+            progress(len(rows_done), total)
     frames, first = [], 0
     for seed, rows in tasks:
         frame = IndexTable(tuple(rows_done[first : first + len(rows)])).to_pandas()

@@ -133,11 +133,18 @@ def evaluate_points(
     return records
 
 
-def points_per_task(objective: Objective) -> int:
-    """How many points of a batch one worker task evaluates: the objective's ``points_per_task`` when it has
-    ``evaluate_many``, else 1. A property of the objective, not of the executor: the tasks, and so every number,
-    are the same whatever the executor and its workers."""
-    if not callable(getattr(objective, "evaluate_many", None)):
+# Batches of fewer points go one point per task: a task of 4 points in the SIMD lanes costs 2.7 single runs on one
+# worker (benchmarks/bench_full_vehicle.py), so with 2 workers the Nelder-Mead rounds of 2-4 points were slower in
+# lanes; from 16 points on, the lanes' tasks are at least 4 and keep 4 workers busy.
+LANE_BATCH_POINTS = 16
+
+
+def points_per_task(objective: Objective, batch_points: int) -> int:
+    """How many points of a batch of ``batch_points`` one worker task evaluates: the objective's
+    ``points_per_task`` when it has ``evaluate_many`` and the batch has at least :data:`LANE_BATCH_POINTS`, else 1.
+    It depends on the objective and the batch only, never on the executor: the tasks, and so every number, are the
+    same whatever the executor and its workers."""
+    if batch_points < LANE_BATCH_POINTS or not callable(getattr(objective, "evaluate_many", None)):
         return 1
     return max(1, int(getattr(objective, "points_per_task", 1)))
 
@@ -303,7 +310,7 @@ class Evaluator:
             raise ValueError("Evaluator.evaluate needs one start index per point")
         if not points:
             return []
-        size = points_per_task(self.objective)
+        size = points_per_task(self.objective, len(points))
         futures = {}
         for first in range(0, len(points), size):
             group = list(points[first : first + size])

@@ -276,6 +276,24 @@ def test_the_seed_table_on_a_pool_is_the_serial_table_row_for_row():
     assert serial.equals(pooled)
 
 
+def test_the_seed_table_takes_the_rows_it_is_given_and_runs_the_others():
+    """compare hands the seed table its own table's rows on its seed: they are the seed's rows (same runs), not
+    run again; a given seed of the wrong length is refused."""
+    settings = dataclasses.replace(SETTINGS, duration_s=5.0, lead_in_s=0.5, fade_in_s=0.5)
+    arguments = ((("lm", 80.0),), ("soft", "hard"), (0, 2), DAMPER, settings)
+    computed = compare.seed_table(*arguments)
+    rows = [compare.run_evaluation("lm", 80.0, name, None, 0, DAMPER, settings).indices for name in ("soft", "hard")]
+    assert compare.seed_table(*arguments, known={0: rows}).equals(computed)
+    marked = [dataclasses.replace(row, sperling=-1.0) for row in rows]  # recognisable: no run gives it
+    frame = compare.seed_table(*arguments, known={0: marked})
+    assert list(frame["sperling"][frame["seed"] == 0]) == [-1.0, -1.0]
+    assert (
+        frame[frame["seed"] == 2].reset_index(drop=True).equals(computed[computed["seed"] == 2].reset_index(drop=True))
+    )
+    with pytest.raises(ValueError, match="known rows"):
+        compare.seed_table(*arguments, known={0: rows[:1]})
+
+
 def test_runs_on_one_speed_profile_share_its_track_inputs_read_only():
     """The delay study's runs and strategies ride one sinusoid at one speed profile: its inputs are made once per
     process, equal to a fresh synthesis, and cannot be changed by a run."""

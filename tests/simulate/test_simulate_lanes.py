@@ -14,7 +14,7 @@ from efclab.errors import SimulationDivergedError
 from efclab.parallel import SerialExecutor
 from efclab.simulate import conditions, damper_choice, evaluation_settings, loop_cache
 from efclab.simulate.full_vehicle_runs import evaluate_indices, evaluate_indices_many
-from efclab.tune.evaluation import Evaluator, points_per_task
+from efclab.tune.evaluation import LANE_BATCH_POINTS, Evaluator, points_per_task
 from efclab.tune.full_vehicle import full_vehicle_objective
 from efclab.tune.space import ParameterPoint
 
@@ -83,17 +83,19 @@ def test_the_indices_of_runs_in_lanes_are_those_of_single_runs():
 
 
 @needs_cxx
-def test_the_tuner_evaluates_a_batch_in_tasks_of_lanes_with_the_single_points_values():
+def test_the_tuner_evaluates_a_large_batch_in_tasks_of_lanes_with_the_single_points_values():
     short = dataclasses.replace(EXPONENTIAL, lead_in_s=2.0)
     objective = full_vehicle_objective(
         profiles=("lm",), speeds_km_per_h=(80.0,), duration_s=5.0, seed=1, settings=short
     )
     objective = objective.prepare(SerialExecutor())
-    assert points_per_task(objective) == LANES
-    points = [ParameterPoint(value, 0.2, 20.0) for value in C_SKY_NS_PER_M]
+    assert points_per_task(objective, LANE_BATCH_POINTS - 1) == 1  # a small batch: one point a task (workers)
+    assert points_per_task(objective, LANE_BATCH_POINTS) == LANES
+    values = np.linspace(4.0e4, 1.6e5, LANE_BATCH_POINTS + 1)  # 4 tasks of 4 and one of 1
+    points = [ParameterPoint(float(value), 0.2, 20.0) for value in values]
     records = Evaluator(objective, SerialExecutor()).evaluate(points)
     assert [record.point for record in records] == points
-    for record, point in zip(records, points, strict=True):
+    for record, point in list(zip(records, points, strict=True))[::4]:
         assert record.ok
         assert record.L_tos == pytest.approx(objective(point).L_tos, rel=1e-10)
     assert records[-1].L_tos == objective(points[-1]).L_tos  # alone in its task: the single loop, bit for bit
