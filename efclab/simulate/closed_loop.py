@@ -79,7 +79,10 @@ class SimulationSettings:
     control_step_s : the controller's sample time, s (1 kHz by default, as the paper's HIL)
     substeps : RK4 substeps per control step (4 x 0.25 ms by default): of the whole closed loop with
         ``integrator="rk4"``, of the dampers' own states only with ``"exponential"``
-    chunk_steps : control steps per call of the compiled loop (which checks every state for divergence as it runs)
+    chunk_steps : control steps per call of the compiled loop (which checks every state for divergence as it runs).
+        A call and its chunk of input rows cost ~45 us of Python: 5000 steps a call ran a 20 s exponential EFC run
+        in 0.97x the time of 1000 (median of 30 paired rounds), and keep the delay study's chunk of 918 states at
+        37 MB when it keeps no states
     state_limit : a vehicle coordinate or velocity beyond this (m, rad, m/s, rad/s) counts as diverged
     compiler : how the step is compiled
     integrator : ``"rk4"``: classical RK4 of vehicle and dampers together; ``"exponential"``: the linear
@@ -91,7 +94,7 @@ class SimulationSettings:
 
     control_step_s: float = 1e-3
     substeps: int = 4
-    chunk_steps: int = 1000
+    chunk_steps: int = 5000
     state_limit: float = 10.0
     compiler: CompilerSettings = field(default_factory=CompilerSettings)
     integrator: str = "rk4"

@@ -51,12 +51,32 @@ def test_runs_in_lanes_are_the_single_runs(efc_condition):
 
 
 @needs_cxx
+@pytest.mark.parametrize("keep_states", [False, True])
+def test_runs_in_lanes_carry_their_state_from_chunk_to_chunk(efc_condition, keep_states):
+    compiled, track = efc_condition
+    loop = compiled.loop
+    chunked = type(loop)(
+        loop.vehicle, loop.dampers, loop.strategies, loop.sensing, dataclasses.replace(loop.settings, chunk_steps=700)
+    )
+    simulator = type(compiled.simulator)(chunked)
+    points = [{"c_sky_Ns_per_m": value} for value in C_SKY_NS_PER_M[:3]]
+    lanes = simulator.simulate_lanes([track] * 3, parameters=points, keep_states=keep_states)
+    for result, point in zip(lanes, points, strict=True):
+        single = compiled.simulator.simulate(track, parameters=point)  # one chunk
+        assert result.states.shape[0] == (single.states.shape[0] if keep_states else 0)
+        assert np.allclose(result.final_state, single.final_state, rtol=1e-9, atol=1e-15)
+        name = "damper_2_force_N"
+        assert np.max(np.abs(result[name] - single[name])) <= 1e-11 * np.max(np.abs(single[name]))
+
+
+@needs_cxx
 def test_a_run_beyond_the_state_limit_is_reported_and_the_others_finish(efc_condition):
     compiled, track = efc_condition
     loop = compiled.loop
     reference = compiled.simulator.simulate(track)
     peak = float(np.max(np.abs(reference.states[:, : 2 * loop.vehicle.size])))
-    strict = dataclasses.replace(loop.settings, state_limit=3.0 * peak)  # 10 x the track's motion crosses it
+    # 10 x the track's motion crosses the limit; chunks of 150 steps: the lanes stop in a later call than the first
+    strict = dataclasses.replace(loop.settings, state_limit=3.0 * peak, chunk_steps=150)
     tight = type(loop)(loop.vehicle, loop.dampers, loop.strategies, loop.sensing, strict)
     simulator = type(compiled.simulator)(tight)
     larger = 10.0 * track
@@ -64,7 +84,7 @@ def test_a_run_beyond_the_state_limit_is_reported_and_the_others_finish(efc_cond
     assert isinstance(outcomes[1], SimulationDivergedError)
     with pytest.raises(SimulationDivergedError) as raised:
         simulator.simulate(larger)
-    assert outcomes[1].time_s == raised.value.time_s
+    assert outcomes[1].time_s == raised.value.time_s > 0.15
     assert not isinstance(outcomes[0], Exception) and not isinstance(outcomes[2], Exception)
     scale = float(np.max(np.abs(reference["damper_1_force_N"])))
     assert np.max(np.abs(outcomes[0]["damper_1_force_N"] - reference["damper_1_force_N"])) <= 1e-11 * scale
