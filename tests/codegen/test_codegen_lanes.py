@@ -158,3 +158,19 @@ def test_without_the_compiler_the_runs_go_one_by_one(steppers):
         reference_states, reference_outputs = _single(single, x0, inputs, constants, lane)
         assert np.array_equal(states[:, :, lane], reference_states)
         assert np.array_equal(outputs[:, :, lane], reference_outputs)
+
+
+@needs_cxx
+def test_an_optional_library_the_compiler_rejects_is_remembered_and_not_compiled_again(tmp_path, monkeypatch):
+    from efclab import codegen
+
+    monkeypatch.setenv("EFCLAB_CACHE", str(tmp_path))
+    settings = CompilerSettings(command="g++")
+    broken = "int PLACEHOLDER_lanes( { this is not C++"
+    assert codegen.cached_library(broken, settings, placeholder="PLACEHOLDER", fallback=None) is None
+    (marker,) = tmp_path.glob("*.failed")
+    assert "error" in marker.read_text(encoding="utf-8")
+    calls = []
+    monkeypatch.setattr(codegen, "compile_library", lambda *arguments: calls.append(arguments))
+    assert codegen.cached_library(broken, settings, placeholder="PLACEHOLDER", fallback=None) is None
+    assert calls == []  # the marker answered
