@@ -42,6 +42,7 @@ from typing import Any
 import casadi
 import numpy as np
 import scipy.linalg
+from numpy.lib.stride_tricks import as_strided
 
 from efclab.backend import CASADI, rk4_steps
 from efclab.codegen import (
@@ -356,12 +357,25 @@ class ClosedLoop:
         return track, noise.reshape(steps, len(MEASUREMENT_CHANNELS) * self.vehicle.damper_count)
 
     def input_block(
-        self, track: np.ndarray, noise: np.ndarray | None, first: int, stop: int, rows: np.ndarray
+        self,
+        track: np.ndarray,
+        noise: np.ndarray | None,
+        first: int,
+        stop: int,
+        rows: np.ndarray,
+        zero_noise: bool = True,
     ) -> np.ndarray:
-        """The input rows of steps first..stop - 1 written into ``rows`` (stop - first rows)."""
+        """The input rows of steps first..stop - 1 written into ``rows`` (stop - first rows); ``zero_noise``
+        False: without noise, the noise columns of ``rows`` are zero already (a buffer made with np.zeros)."""
         m = track.shape[1]
-        rows[:, :m], rows[:, m : 2 * m] = track[first:stop], track[first + 1 : stop + 1]
-        rows[:, 2 * m :] = 0.0 if noise is None else noise[first:stop]
+        if track.flags.c_contiguous:  # samples k and k + 1 are 2m contiguous numbers: one copy, not two
+            rows[:, : 2 * m] = as_strided(track[first:], shape=(stop - first, 2 * m), strides=track.strides)
+        else:
+            rows[:, :m], rows[:, m : 2 * m] = track[first:stop], track[first + 1 : stop + 1]
+        if noise is not None:
+            rows[:, 2 * m :] = noise[first:stop]
+        elif zero_noise:
+            rows[:, 2 * m :] = 0.0
         return rows
 
     # ------------------------------------------------------------------------------------- symbolic step
@@ -838,12 +852,12 @@ class CompiledSimulator:
         bound = (2 * loop.vehicle.size, loop.settings.state_limit)
         # The input rows chunk by chunk in one small buffer: the whole run's (3.8 MB for 20 s) cost more in
         # first-touch page faults than the loop's work on them (measured 3-7 ms of a 40 ms run).
-        buffer = np.empty((min(chunk, steps), loop.input_size))
+        buffer = np.zeros((min(chunk, steps), loop.input_size))  # its noise columns stay 0 without noise
         for first in range(0, steps, chunk):
             stop = min(first + chunk, steps)
             row = first if keep_states else 0
             states = all_states[row + 1 : row + 1 + stop - first]
-            inputs = loop.input_block(track, noise_matrix, first, stop, buffer[: stop - first])
+            inputs = loop.input_block(track, noise_matrix, first, stop, buffer[: stop - first], zero_noise=False)
             try:
                 self.stepper.run(all_states[row], inputs, constants, states, outputs[first:stop], bound)
             except ImplausibleStateError as error:
@@ -916,7 +930,7 @@ class CompiledSimulator:
         outputs = [np.empty((steps, len(loop.output_names))) for _ in vectors]
         for states in all_states:
             states[0] = loop.initial_state()
-        buffer = np.empty((min(chunk, steps), loop.input_size) + (() if shared else (lanes,)))
+        buffer = np.zeros((min(chunk, steps), loop.input_size) + (() if shared else (lanes,)))
         bound = (2 * loop.vehicle.size, loop.settings.state_limit)
         stopped = np.full(lanes, -1, dtype=np.int64)
         diverged_after = np.full(lanes, -1, dtype=np.int64)  # control steps run when a lane became implausible
@@ -925,10 +939,10 @@ class CompiledSimulator:
             row = first if keep_states else 0
             block = buffer[: stop - first]
             if shared:
-                loop.input_block(*inputs[0], first, stop, block)
+                loop.input_block(*inputs[0], first, stop, block, zero_noise=False)
             else:
                 for lane, (track, noise) in enumerate(inputs):
-                    loop.input_block(track, noise, first, stop, block[:, :, lane])
+                    loop.input_block(track, noise, first, stop, block[:, :, lane], zero_noise=False)
             start = np.ascontiguousarray(np.stack([states[row] for states in all_states], axis=-1))
             chunk_states = [states[row + 1 : row + 1 + stop - first] for states in all_states]
             chunk_outputs = [lane_outputs[first:stop] for lane_outputs in outputs]
