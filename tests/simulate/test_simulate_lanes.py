@@ -119,3 +119,21 @@ def test_the_tuner_evaluates_a_large_batch_in_tasks_of_lanes_with_the_single_poi
         assert record.ok
         assert record.L_tos == pytest.approx(objective(point).L_tos, rel=1e-10)
     assert records[-1].L_tos == objective(points[-1]).L_tos  # alone in its task: the single loop, bit for bit
+
+
+@needs_cxx
+@pytest.mark.parametrize("strategy", evaluation_settings.STRATEGY_ORDER)
+def test_every_strategy_compiles_in_lanes_and_gives_its_single_runs_on_different_tracks(strategy):
+    """The rewrites cover every construct of the seven laws' steps (a law they missed would fall back to one by
+    one silently: ``compiled`` says it did not); each lane has its own track here, not a shared one."""
+    damper = damper_choice.load_damper(None)
+    compiled = loop_cache.compiled_condition("worn", 100.0, strategy, damper, EXPONENTIAL)
+    track = conditions.condition_track_inputs(compiled.vehicle, 1, EXPONENTIAL).values[:1001]
+    assert compiled.loop.lane_stepper().compiled
+    scales = (1.0, 1.5, 0.5)
+    lanes = compiled.simulator.simulate_lanes([scale * track for scale in scales])
+    for result, scale in zip(lanes, scales, strict=True):
+        single = compiled.simulator.simulate(scale * track)
+        for name in compiled.loop.output_names:
+            peak = max(float(np.max(np.abs(single[name]))), 1e-300)
+            assert np.max(np.abs(result[name] - single[name])) <= 1e-11 * peak, name
