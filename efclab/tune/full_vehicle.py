@@ -64,27 +64,21 @@ def _ride_indices(
     damper_file: str | None,
     settings: Any,
 ) -> RideIndices:
-    """Sperling, RMS jerk and RMS deflection of one simulated condition (module-level: picklable)."""
-    from efclab.simulate.full_vehicle_runs import evaluate_indices
-
-    indices = evaluate_indices(
-        profile,
-        speed_km_per_h,
-        strategy,
-        parameters=parameters,
-        seed=seed,
-        duration_s=duration_s,
-        damper=_damper(damper_file),
-        settings=settings,
+    """Sperling, RMS jerk and RMS deflection of one simulated condition (module-level: picklable); a diverged run
+    raises its SimulationDivergedError."""
+    (outcome,) = _ride_indices_many(
+        profile, speed_km_per_h, strategy, [parameters], seed, duration_s, damper_file, settings
     )
-    return RideIndices(indices.sperling, indices.jerk_rms_m_per_s3, indices.deflection_rms_m)
+    if isinstance(outcome, Exception):
+        raise outcome
+    return outcome
 
 
 def _ride_indices_many(
     profile: str,
     speed_km_per_h: float,
     strategy: str,
-    parameter_sets: list[dict[str, float]],
+    parameter_sets: list[dict[str, float] | None],
     seed: int,
     duration_s: float,
     damper_file: str | None,
@@ -198,14 +192,10 @@ class FullVehicleObjective:
         return dataclasses.replace(self, soft_reference=self.soft_reference + tuple(computed))
 
     def __call__(self, point: ParameterPoint) -> ObjectiveResult:
-        parameters = point.strategy_parameters()
-        conditions = []
-        for profile, speed in self.conditions:
-            efc = _ride_indices(
-                profile, speed, "efc", parameters, self.seed, self.duration_s, self.damper_file, self.settings
-            )
-            conditions.append(ConditionResult(profile, speed, self.seed, efc, self._soft(profile, speed)))
-        return ObjectiveResult.from_conditions(conditions)
+        (result,) = self.evaluate_many([point])
+        if isinstance(result, Exception):
+            raise result
+        return result
 
     @property
     def points_per_task(self) -> int:
