@@ -11,8 +11,9 @@ loop's to rounding (~1e-13 of an output's peak: gcc contracts other products int
 is not its scalar exp).
 
 Measured on this 2-core machine (benchmarks/bench_full_vehicle.py): 4 EFC runs of 20 s on the MR damper in one
-call take 0.54 x the time of the 4 runs one after the other — not 0.25 x: the step's time is mostly the latency
-of the dampers' RK4 chains (a square root and a division per stage), which 4 lanes share.
+call take 0.65-0.70 x the time of the 4 runs one after the other (1408-1495x real time per run per core) — not
+0.25 x: the step's time is mostly the latency of the dampers' RK4 chains (a square root and a division per
+stage), which the lanes lengthen rather than share (8 lanes: no better).
 
 Without ``g++``, or when it rejects the code (a construct the rewrites do not cover), the runs go one after the
 other through the single loop (same API, same numbers to rounding); the reason is logged once at debug level and
