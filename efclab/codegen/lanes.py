@@ -12,8 +12,8 @@ is not its scalar exp).
 
 Measured on this 2-core machine (benchmarks/bench_full_vehicle.py): 4 EFC runs of 20 s on the MR damper in one
 call take 0.65-0.70 x the time of the 4 runs one after the other (1408-1495x real time per run per core) — not
-0.25 x: the step's time is mostly the latency of the dampers' RK4 chains (a square root and a division per
-stage), which the lanes lengthen rather than share (8 lanes: no better).
+0.25 x, and 8 lanes (AVX-512) are no better: much of the step's time is latency (the dampers' RK4 chains, a
+square root and a division per stage), not arithmetic the lanes could share.
 
 Without ``g++``, or when it rejects the code (a construct the rewrites do not cover), the runs go one after the
 other through the single loop (same API, same numbers to rounding); the reason is logged once at debug level and
